@@ -1,0 +1,56 @@
+# Reference 250-ton mining haul truck (model.md §5), as a ROS 2 params file.
+# Used by the node (--ros-args --params-file) and by every offline command.
+#
+# Values fixed by the reference study: masses, P_max, wheelbase, tyre size,
+# rolling radii, tyre counts, rubber constant.
+# NOMINAL CHOICES (the study varies these; we pick one value inside its range,
+# the centre of the study's 5-point grid unless stated):
+#   tyre stiffness 3,500 kN/m and damping 30 kN s/m per tyre (grid centre);
+#   rolling resistance 0.03 (grid centre);
+#   I_yy 1.75e6 kg m^2 empty, 5.0e6 kg m^2 full (grid centres);
+#   a 3.068 m empty (between 50/50 and 46/54), 3.835 m full (35/65) (grid centres);
+#   h 3.3745 m empty (2nd grid value), 4.218 m full (grid centre): the payload
+#   raises the CG;
+#   efficiency 1.0 (model.md: eta = 1 unless configured); no retarding limit.
+hop_monitor:
+  ros__parameters:
+    truck:
+      id: "reference-250t"
+      mass_empty_kg: 153000.0
+      mass_full_kg: 380000.0
+      iyy_empty_kg_m2: 1750000.0
+      iyy_full_kg_m2: 5000000.0
+      a_empty_m: 3.068
+      a_full_m: 3.835
+      h_empty_m: 3.3745
+      h_full_m: 4.218
+      wheelbase_m: 5.9
+      rolling_radius_front_m: 1.687
+      rolling_radius_rear_m: 1.687
+      tyres_front: 2
+      tyres_rear: 4
+      tyre_stiffness_front_n_per_m: 3500000.0
+      tyre_stiffness_rear_n_per_m: 3500000.0
+      tyre_damping_front_n_s_per_m: 30000.0
+      tyre_damping_rear_n_s_per_m: 30000.0
+      tyre_width_m: 1.117
+      tyre_diameter_m: 3.562
+      rolling_resistance: 0.03
+      power_max_w: 1864000.0
+      retarding_power_max_w: 0.0
+      efficiency: 1.0
+      rubber_constant_n_per_m2: 400000.0
+    monitor:
+      zeta_sm: 0.05
+      full_pitch_equation: false
+      power_check_includes_slip: true
+      use_acceleration: true
+      rate_hz: 20.0
+      input_timeout_s: 1.0
+      enter_cycles: 3
+      exit_cycles: 10
+      hysteresis: 0.01
+      top_speed_mps: 15.64
+      safe_speed_steps: 120
+      uncertainty_fraction: 0.15
+      uncertainty_levels: 3

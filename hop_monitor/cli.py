@@ -1,0 +1,231 @@
+"""``hop-monitor``: one entry point, subcommands forwarding to library functions.
+
+Errors in the user's input print one line ``hop-monitor CMD: error: ...`` and
+exit with code 2 (no traceback unless ``--debug``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import HopMonitorError
+from .operating_point import Feasibility, grade_percent_to_rad
+from .params import parse_override
+from .stability import ModelOptions, evaluate
+from .truck import load_truck
+
+__all__ = ["main", "point_report", "format_point_table"]
+
+KMH_PER_MPS = 3.6
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad arguments in one line, exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
+        raise SystemExit(2)
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'{text}' is not finite")
+    return value
+
+
+# ---------------------------------------------------------------- point
+def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
+                 config: str | Path | None = None, overrides: Sequence[str] = (),
+                 accel_mps2: float = 0.0, power_advisory: bool = False) -> dict[str, Any]:
+    """Evaluate one operating point on a truck; a JSON-ready dict."""
+    ovr = dict(parse_override(o) for o in overrides)
+    truck, params = load_truck(config, ovr)
+    if not 0.0 <= payload_t * 1000.0 <= truck.payload_capacity_kg * 1.5:
+        raise HopMonitorError(f"payload {payload_t:g} t is out of range: allowed [0, "
+                              f"{truck.payload_capacity_kg * 1.5 / 1000:g}] t (1.5 x capacity)")
+    options = ModelOptions.from_params(params, power_limit_infeasible=not power_advisory)
+    vp = truck.at_payload(payload_t * 1000.0)
+    v = evaluate(vp, speed_mps, grade_percent_to_rad(grade_percent), accel_mps2, options)
+    op, flags = v.op, Feasibility(int(v.flags))
+    case = v.case()
+    zetas = []
+    for s in case["eigenvalues"]:
+        if s != s:  # NaN: infeasible
+            continue
+        mag = abs(s)
+        zetas.append({"real_per_s": s.real, "imag_rad_per_s": s.imag,
+                      "zeta": (-s.real / mag) if mag > 0 else None,
+                      "frequency_hz": abs(s.imag) / (2 * math.pi)})
+    return {
+        "truck": truck.id,
+        "inputs": {"speed_mps": speed_mps, "speed_kmh": speed_mps * KMH_PER_MPS,
+                   "grade_percent": grade_percent, "grade_deg": math.degrees(float(op.grade_rad)),
+                   "payload_t": payload_t, "accel_mps2": accel_mps2},
+        "vehicle": {"mass_kg": float(vp.mass_kg), "iyy_kg_m2": float(vp.iyy_kg_m2), "a_m": float(vp.a_m),
+                    "b_m": float(vp.b_m), "h_m": float(vp.h_m)},
+        "operating_point": {"force_rear_n": float(op.force_rear_n), "load_front_n": float(op.load_front_n),
+                            "load_rear_n": float(op.load_rear_n), "mu": float(op.mu),
+                            "wheel_numeric": float(op.wheel_numeric), "slip": float(op.slip),
+                            "traction_slope": float(op.traction_slope),
+                            "wheel_speed_rad_s": float(op.wheel_speed_rad_s), "power_w": float(op.power_w)},
+        "feasibility": {"front_wheel_lift": bool(flags & Feasibility.FRONT_WHEEL_LIFT),
+                        "rear_wheel_lift": bool(flags & Feasibility.REAR_WHEEL_LIFT),
+                        "traction_limit": bool(flags & Feasibility.TRACTION_LIMIT),
+                        "power_limit": bool(flags & Feasibility.POWER_LIMIT),
+                        "invalid_input": bool(flags & Feasibility.INVALID_INPUT),
+                        "power_limit_is_advisory": power_advisory},
+        "eigenvalues": zetas,
+        "verdict": case["class"], "reason": case["feasibility"],
+        "zeta_sm": options.zeta_sm, "zeta_min": case["zeta_min"], "margin": case["margin"],
+        "frequency_hz": case["frequency_hz"], "growth_rate_per_s": case["growth_rate_per_s"],
+        "D": case["D"], "H_hat": case["H_hat"],
+        "choices": {"grade_to_angle": "beta = atan(grade_percent / 100)",
+                    "power_check": "P = F_r0 r_r omega_r0 / eta (slip included)"
+                    if options.power_includes_slip else "P = F_r0 V / eta (slip excluded)",
+                    "full_pitch_equation": options.full_pitch},
+    }
+
+
+def format_point_table(r: dict[str, Any]) -> str:
+    """Human-readable table of ``point_report``."""
+    i, v, o, f = r["inputs"], r["vehicle"], r["operating_point"], r["feasibility"]
+    yes = lambda b: "FAIL" if b else "ok"  # noqa: E731
+    lines = [
+        f"hop-monitor point — truck {r['truck']}",
+        "",
+        "Operating point",
+        f"  speed            {i['speed_kmh']:10.2f} km/h  ({i['speed_mps']:.3f} m/s)",
+        f"  grade            {i['grade_percent']:10.2f} %     ({i['grade_deg']:.3f} deg, atan mapping)",
+        f"  payload          {i['payload_t']:10.1f} t     mass {v['mass_kg'] / 1000:.1f} t",
+        f"  acceleration     {i['accel_mps2']:10.3f} m/s^2",
+        f"  geometry         a {v['a_m']:.3f} m  b {v['b_m']:.3f} m  h {v['h_m']:.3f} m  I_yy {v['iyy_kg_m2']:.3g} kg m^2",
+        f"  rear force F_r0  {o['force_rear_n'] / 1000:10.1f} kN",
+        f"  axle loads       N_f0 {o['load_front_n'] / 1000:.1f} kN   N_r0 {o['load_rear_n'] / 1000:.1f} kN",
+        f"  traction         mu {o['mu']:.4f}   C {o['wheel_numeric']:.3f}   slip {o['slip']:.5f}   "
+        f"lambda {o['traction_slope']:.3f}",
+        f"  wheel speed      {o['wheel_speed_rad_s']:10.3f} rad/s",
+        f"  power P_r0       {o['power_w'] / 1000:10.1f} kW",
+        "",
+        "Feasibility",
+        f"  front wheel lift {yes(f['front_wheel_lift'])}   rear wheel lift {yes(f['rear_wheel_lift'])}   "
+        f"traction {yes(f['traction_limit'])}   power {yes(f['power_limit'])}"
+        + ("  (advisory)" if f["power_limit_is_advisory"] else "")
+        + (f"   input {yes(True)}" if f["invalid_input"] else ""),
+        "",
+    ]
+    if r["eigenvalues"]:
+        lines.append("Eigenvalues (5-state form; the exact s = 0 root of x is removed)")
+        lines.append(f"  {'sigma 1/s':>12} {'omega rad/s':>12} {'zeta':>9} {'freq Hz':>8}")
+        for e in r["eigenvalues"]:
+            z = "   -" if e["zeta"] is None else f"{e['zeta']:9.4f}"
+            lines.append(f"  {e['real_per_s']:12.4f} {e['imag_rad_per_s']:12.4f} {z} {e['frequency_hz']:8.3f}")
+        lines.append("")
+    lines += [
+        f"Verdict          {r['verdict']}" + (f"  ({r['reason']})" if r["verdict"] == "INFEASIBLE" else ""),
+        f"  zeta_min       {r['zeta_min']:.4f}   (zeta_SM {r['zeta_sm']:g})",
+        f"  margin         {r['margin']:+.4f}",
+        f"  least-damped   {r['frequency_hz']:.3f} Hz, growth rate {r['growth_rate_per_s']:+.4f} 1/s",
+        f"  D              {r['D']:.4g}   ({'> 0: undamped stable' if r['D'] > 0 else '<= 0: undamped flutter' if r['D'] == r['D'] else 'n/a'})",
+        f"  H_hat          {r['H_hat']:.4g}   ({'> 0: sufficient for stability' if r['H_hat'] > 0 else 'not sufficient' if r['H_hat'] == r['H_hat'] else 'n/a'})",
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_point(args: argparse.Namespace) -> int:
+    speed_mps = args.speed_mps if args.speed_mps is not None else args.speed_kmh / KMH_PER_MPS
+    r = point_report(speed_mps, args.grade_percent, args.payload_t, config=args.config,
+                     overrides=args.set, accel_mps2=args.accel_mps2, power_advisory=args.power_advisory)
+    print(json.dumps(r, indent=2, default=_json_default) if args.json else format_point_table(r))
+    return 0
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
+# ---------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="hop-monitor", description=(
+        "Power-hop stability tools for mining haul trucks: evaluate operating points, run the "
+        "live demo, and analyse telemetry offline. Every command reads the same ROS 2 params "
+        "file as the node (default: the reference 250-ton truck)."),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Examples:\n  hop-monitor point --speed-kmh 40 --grade-percent -10 --payload-t 227\n"
+               "  hop-monitor point --speed-mps 11 --grade-percent 8 --payload-t 0 --json\n"
+               "  hop-monitor demo --duration 60")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    pt = sub.add_parser("point", help="evaluate one operating point and print the verdict table",
+                        description="Evaluate one operating point: operating point, feasibility checks, "
+                                    "every eigenvalue with zeta and Hz, verdict, margin, D and H_hat.",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog="Example: hop-monitor point --speed-kmh 40 --grade-percent 10 --payload-t 227 "
+                               "--set tyre_damping_rear_n_s_per_m=50000")
+    speed = pt.add_mutually_exclusive_group(required=True)
+    speed.add_argument("--speed-kmh", type=_finite, metavar="KMH", help="ground speed in km/h")
+    speed.add_argument("--speed-mps", type=_finite, metavar="MPS", help="ground speed in m/s")
+    pt.add_argument("--grade-percent", type=_finite, required=True, metavar="PCT",
+                    help="road grade in percent, positive uphill")
+    pt.add_argument("--payload-t", type=_finite, required=True, metavar="T", help="payload in metric tonnes")
+    pt.add_argument("--accel-mps2", type=_finite, default=0.0, metavar="A",
+                    help="longitudinal acceleration (model.md extension; default 0 = steady state)")
+    pt.add_argument("--config", metavar="YAML", help="ROS 2 params file (default: reference truck)")
+    pt.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter, e.g. tyre_damping_rear_n_s_per_m=50000 or "
+                         "monitor.zeta_sm=0.08 (repeatable)")
+    pt.add_argument("--power-advisory", action="store_true",
+                    help="treat the power limit as advisory (as the node does) instead of infeasible")
+    pt.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    pt.set_defaults(func=_cmd_point)
+
+    dm = sub.add_parser("demo", help="live node on synthetic telemetry, margins echoed like ros2 topic echo",
+                        description="Start hop_monitor_node on the default truck plus a synthetic telemetry "
+                                    "publisher driving a haul cycle, and print the margin/verdict stream.")
+    dm.add_argument("--duration", type=_finite, default=None, metavar="S",
+                    help="seconds of telemetry to run (default: one whole haul cycle)")
+    dm.add_argument("--forever", action="store_true", help="loop the haul cycle until Ctrl-C")
+    dm.add_argument("--speedup", type=_finite, default=4.0, metavar="X",
+                    help="telemetry time runs X times faster than wall time (default 4)")
+    dm.set_defaults(func=_cmd_demo)
+    return p
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .ros_demo import run_demo  # rclpy lives in the ros_* / node modules only
+
+    return run_demo(duration_s=args.duration, forever=args.forever, speedup=args.speedup)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except HopMonitorError as exc:
+        if args.debug:
+            raise
+        sys.stderr.write(f"hop-monitor {args.command}: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""Linearised 3-DOF equations of motion and their eigenvalues (model.md §3).
+
+q = (z, theta, x): bounce (down +), pitch (nose up +), fore-aft (forward +).
+``M q'' + C q' + K q = 0``. All functions take leading batch dimensions and
+return ``(..., 3, 3)`` matrices or ``(..., n)`` eigenvalues.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .operating_point import OperatingPoint
+from .truck import VehicleParams
+
+__all__ = ["Matrices", "matrices", "state_matrix", "state_matrix_6", "eigenvalues"]
+
+
+@dataclass(frozen=True)
+class Matrices:
+    """M (diagonal, as (..., 3)), C and K (..., 3, 3)."""
+
+    mass_diag: NDArray[np.float64]
+    damping: NDArray[np.float64]
+    stiffness: NDArray[np.float64]
+
+    @property
+    def M(self) -> NDArray[np.float64]:
+        return self.mass_diag[..., :, None] * np.eye(3)
+
+
+def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False,
+             traction_coupling: bool = True) -> Matrices:
+    """M, C, K at the operating point (model.md §3).
+
+    ``traction_coupling=False`` drops the slip (G) and traction (mu, e) terms,
+    leaving the passive tyre-only system used for "passive" damping ratios.
+    """
+    shape = op.shape
+    f64 = lambda x: np.broadcast_to(np.asarray(x, dtype=np.float64), shape)  # noqa: E731
+    m, I, a, b, h = (f64(x) for x in (vp.mass_kg, vp.iyy_kg_m2, vp.a_m, vp.b_m, vp.h_m))
+    rho = f64(vp.rho)
+    r_r = f64(vp.r_rear_m)
+    h_f, h_r = h - f64(vp.r_front_m), h - r_r
+    k_f, k_r = f64(vp.k_front_n_per_m), f64(vp.k_rear_n_per_m)
+    c_f, c_r = f64(vp.c_front_n_s_per_m), f64(vp.c_rear_n_s_per_m)
+    N_f, N_r, V = op.load_front_n, op.load_rear_n, op.speed_mps
+    if traction_coupling:
+        mu, omega = op.mu, op.wheel_speed_rad_s
+        G = op.traction_slope * N_r / (r_r * omega)  # G = lambda_r N_r / (r_r omega_r0)
+        Q = h_r + V / omega  # Q = h_r + V / omega_r0
+    else:
+        mu = rho  # mu - rho = 0: no drive-force coupling
+        G = np.zeros(shape)
+        Q = np.zeros(shape)
+    e = mu * h - rho * h_r  # e = mu h - rho h_r
+
+    C = np.empty(shape + (3, 3))
+    C[..., 0, 0] = c_f + c_r
+    C[..., 0, 1] = -c_f * a + c_r * b
+    C[..., 0, 2] = 0.0
+    C[..., 1, 0] = -c_f * a + c_r * b + rho * h_f * c_f - e * c_r
+    C[..., 1, 1] = c_f * a**2 + c_r * b**2 - rho * h_f * c_f * a - e * c_r * b + h * Q * G
+    C[..., 1, 2] = h * G
+    C[..., 2, 0] = rho * c_f - (mu - rho) * c_r
+    C[..., 2, 1] = -rho * c_f * a - (mu - rho) * c_r * b + Q * G
+    C[..., 2, 2] = G
+
+    K = np.zeros(shape + (3, 3))  # third column stays 0: x has no spring
+    K[..., 0, 0] = k_f + k_r
+    K[..., 0, 1] = -k_f * a + k_r * b
+    K[..., 1, 0] = -k_f * a + k_r * b + rho * h_f * k_f - e * k_r
+    K[..., 1, 1] = k_f * a**2 + k_r * b**2 - rho * h_f * k_f * a - e * k_r * b - (N_f * h_f + N_r * h_r)
+    K[..., 2, 0] = rho * k_f - (mu - rho) * k_r
+    K[..., 2, 1] = -rho * k_f * a - (mu - rho) * k_r * b
+    if full_pitch:  # optional full pitch equation (model.md §3)
+        K[..., 1, 0] += mu * N_r
+        K[..., 1, 1] += -rho * a * N_f + rho * b * N_r
+    return Matrices(mass_diag=np.stack([m, I, m], axis=-1), damping=C, stiffness=K)
+
+
+def state_matrix(mx: Matrices) -> NDArray[np.float64]:
+    """5x5 first-order form on y = (z, theta, z', theta', x') (model.md §3).
+
+    x never appears (K's third column is 0), so dropping it removes exactly the
+    s = 0 root of the 6-state form.
+    """
+    shape = mx.damping.shape[:-2]
+    inv_m = 1.0 / mx.mass_diag  # M is diagonal: M^-1 is a division, no solve needed
+    A = np.zeros(shape + (5, 5))
+    A[..., 0, 2] = 1.0
+    A[..., 1, 3] = 1.0
+    A[..., 2:, :2] = -inv_m[..., :, None] * mx.stiffness[..., :, :2]
+    A[..., 2:, 2:] = -inv_m[..., :, None] * mx.damping
+    return A
+
+
+def state_matrix_6(mx: Matrices) -> NDArray[np.float64]:
+    """Full 6x6 first-order form on (q, q'); has the exact s = 0 root. For checks."""
+    shape = mx.damping.shape[:-2]
+    inv_m = 1.0 / mx.mass_diag
+    A = np.zeros(shape + (6, 6))
+    A[..., :3, 3:] = np.eye(3)
+    A[..., 3:, :3] = -inv_m[..., :, None] * mx.stiffness
+    A[..., 3:, 3:] = -inv_m[..., :, None] * mx.damping
+    return A
+
+
+def eigenvalues(A: NDArray[np.float64], valid: NDArray[np.bool_] | None = None) -> NDArray[np.complex128]:
+    """Batched eigenvalues of ``A`` (..., n, n); rows not ``valid`` give NaN."""
+    n = A.shape[-1]
+    if valid is None:
+        valid = np.all(np.isfinite(A), axis=(-2, -1))
+    else:
+        valid = valid & np.all(np.isfinite(A), axis=(-2, -1))
+    out = np.full(A.shape[:-1], np.nan + 0j, dtype=np.complex128)
+    if np.any(valid):
+        out[valid] = np.linalg.eigvals(A[valid])
+    return out.reshape(A.shape[:-2] + (n,))

@@ -1,0 +1,131 @@
+"""Operating point and feasibility checks (model.md §2), vectorised.
+
+Every function broadcasts over any batch shape of its inputs. Entries that
+fail a check carry NaN in the quantities that do not exist for them (slip,
+lambda, omega) and the reason in ``flags``; nothing here warns or raises.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .truck import GRAVITY_MPS2, VehicleParams
+
+__all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad",
+           "TRACTION_ASYMPTOTE", "MIN_SPEED_MPS"]
+
+TRACTION_ASYMPTOTE = 1.02  # Zoz-Brixius: mu_g(s) = 1.02 (1 - e^(-C s)) + rho
+MIN_SPEED_MPS = 0.1  # below this the slip model (omega -> 0) is not defined
+
+
+class Feasibility(enum.IntFlag):
+    """Why a case is infeasible (model.md §2 checks), as bit flags."""
+
+    OK = 0
+    FRONT_WHEEL_LIFT = 1  # N_f0 <= 0
+    REAR_WHEEL_LIFT = 2  # N_r0 <= 0
+    TRACTION_LIMIT = 4  # mu_r0 beyond the traction curve's maximum
+    POWER_LIMIT = 8  # driving (or retarding) power above the limit
+    INVALID_INPUT = 16  # non-finite input or speed below MIN_SPEED_MPS
+
+    def describe(self) -> str:
+        if self == Feasibility.OK:
+            return "feasible"
+        names = {Feasibility.FRONT_WHEEL_LIFT: "front wheel lift", Feasibility.REAR_WHEEL_LIFT: "rear wheel lift",
+                 Feasibility.TRACTION_LIMIT: "traction limit", Feasibility.POWER_LIMIT: "power limit",
+                 Feasibility.INVALID_INPUT: "invalid input"}
+        return ", ".join(text for flag, text in names.items() if self & flag)
+
+
+def grade_percent_to_rad(grade_percent: ArrayLike) -> NDArray[np.float64]:
+    """Road grade G % to angle: beta = atan(G/100) (model.md §2; our stated choice)."""
+    return np.arctan(np.asarray(grade_percent, dtype=np.float64) / 100.0)
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Steady (or accelerating) operating point; every field has the batch shape."""
+
+    speed_mps: NDArray[np.float64]
+    grade_rad: NDArray[np.float64]
+    accel_mps2: NDArray[np.float64]
+    force_rear_n: NDArray[np.float64]  # F_r0, < 0 when retarding
+    load_front_n: NDArray[np.float64]  # N_f0
+    load_rear_n: NDArray[np.float64]  # N_r0
+    mu: NDArray[np.float64]  # mu_r0 = F_r0 / N_r0
+    wheel_numeric: NDArray[np.float64]  # C
+    slip: NDArray[np.float64]  # s_r0
+    traction_slope: NDArray[np.float64]  # lambda_r = dmu/ds at s_r0
+    wheel_speed_rad_s: NDArray[np.float64]  # omega_r0
+    power_w: NDArray[np.float64]  # P_r0
+    flags: NDArray[np.uint8]  # Feasibility bits; POWER_LIMIT included
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.speed_mps.shape
+
+
+def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike,
+                    accel_mps2: ArrayLike = 0.0, *, power_includes_slip: bool = True) -> OperatingPoint:
+    """Static equilibrium, traction and feasibility (model.md §2 and its a_x extension)."""
+    # The batch shape is that of the inputs and of every vehicle field together.
+    shape = np.broadcast_shapes(*(np.shape(x) for x in (speed_mps, grade_rad, accel_mps2)),
+                                *(np.shape(getattr(vp, f.name)) for f in fields(vp)))
+    V, beta, ax = (np.broadcast_to(np.asarray(x, dtype=np.float64), shape)
+                   for x in (speed_mps, grade_rad, accel_mps2))
+    m, a, b, h = (np.asarray(x, dtype=np.float64) for x in (vp.mass_kg, vp.a_m, vp.b_m, vp.h_m))
+    rho, r_f, r_r = (np.asarray(x, dtype=np.float64) for x in (vp.rho, vp.r_front_m, vp.r_rear_m))
+    W = m * GRAVITY_MPS2
+    h_f, h_r = h - r_f, h - r_r
+    cb, sb = np.cos(beta), np.sin(beta)
+    # Grade plus d'Alembert force: W sin(beta) -> W sin(beta) + m a_x (model.md §2 extension)
+    along = W * sb + m * ax
+    F_r = along + rho * W * cb  # F_r0 = W (sin b + rho cos b)
+    denom = a + b + (h_r - h_f) * rho
+    N_f = (W * b * cb - h * along - (h - h_r) * rho * W * cb) / denom
+    N_r = (W * a * cb + h * along + (h - h_f) * rho * W * cb) / denom
+
+    finite = np.isfinite(V) & np.isfinite(beta) & np.isfinite(ax) & np.isfinite(N_f) & np.isfinite(N_r)
+    invalid = ~finite | ~(V >= MIN_SPEED_MPS)
+    front_lift = finite & ~(N_f > 0)
+    rear_lift = finite & ~(N_r > 0)
+    ok_load = finite & ~front_lift & ~rear_lift
+
+    # Zoz-Brixius traction per rear tyre, only where the rear axle carries load.
+    N_r_safe = np.where(ok_load, N_r, 1.0)
+    R_r = N_r_safe / vp.n_rear
+    C = vp.rubber_constant_n_per_m2 * vp.tyre_width_m * vp.tyre_diameter_m / R_r
+    mu = F_r / N_r_safe
+    log_arg = 1.0 - (mu - rho) / TRACTION_ASYMPTOTE
+    mu_max = TRACTION_ASYMPTOTE * (1.0 - np.exp(-C)) + rho
+    traction = ok_load & ~((mu <= mu_max) & (log_arg > 0))
+    ok = ok_load & ~traction & ~invalid
+    s = -np.log(np.where(ok, log_arg, 1.0)) / C
+    lam = TRACTION_ASYMPTOTE * C * np.exp(-C * s)  # dmu/ds at s_r0
+    omega = V / (r_r * (1.0 - s))
+    # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without)
+    power = F_r * (r_r * omega if power_includes_slip else V) / vp.efficiency
+    over_drive = power > vp.power_max_w
+    retard_max = np.asarray(vp.retarding_power_max_w, dtype=np.float64)
+    over_retard = (retard_max > 0) & (-power > retard_max)
+    power_limit = ok & (over_drive | over_retard)
+
+    flags = (front_lift * np.uint8(Feasibility.FRONT_WHEEL_LIFT)
+             | rear_lift * np.uint8(Feasibility.REAR_WHEEL_LIFT)
+             | traction * np.uint8(Feasibility.TRACTION_LIMIT)
+             | power_limit * np.uint8(Feasibility.POWER_LIMIT)
+             | invalid * np.uint8(Feasibility.INVALID_INPUT)).astype(np.uint8)
+    nan = np.nan
+    bc = lambda x: np.broadcast_to(x, shape)  # noqa: E731
+    return OperatingPoint(
+        speed_mps=V, grade_rad=beta, accel_mps2=ax,
+        force_rear_n=bc(F_r), load_front_n=bc(N_f), load_rear_n=bc(N_r),
+        mu=bc(np.where(ok_load, mu, nan)), wheel_numeric=bc(np.where(ok_load, C, nan)),
+        slip=bc(np.where(ok, s, nan)), traction_slope=bc(np.where(ok, lam, nan)),
+        wheel_speed_rad_s=bc(np.where(ok, omega, nan)), power_w=bc(np.where(ok, power, nan)),
+        flags=flags,
+    )

@@ -1,0 +1,73 @@
+"""The package builds with colcon as an ament_python package, and what it installs runs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+COLCON = Path(sys.executable).with_name("colcon")
+SKIP_DIRS = {".venv", ".git", "build", "install", "log", ".pytest_cache", ".hypothesis", "out", "__pycache__"}
+
+
+def _copy_source(dst: Path) -> None:
+    def ignore(_dir, names):
+        return [n for n in names if n in SKIP_DIRS or n.endswith(".egg-info")]
+    shutil.copytree(REPO, dst, ignore=ignore)
+
+
+@pytest.fixture(scope="module")
+def colcon_ws(tmp_path_factory) -> Path:
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    _copy_source(ws / "src" / "hop_monitor")
+    out = subprocess.run([str(COLCON), "build", "--base-paths", "src", "--event-handlers", "console_direct-"],
+                         cwd=ws, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return ws
+
+
+def _env(ws: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    site = ws / "install" / "hop_monitor" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    env["PYTHONPATH"] = str(site)
+    return env
+
+
+def test_colcon_installs_entry_points_config_and_index(colcon_ws):
+    inst = colcon_ws / "install" / "hop_monitor"
+    for rel in ("lib/hop_monitor/hop_monitor_node", "lib/hop_monitor/hop-monitor"):
+        assert os.access(inst / rel, os.X_OK), rel
+    assert (inst / "share/hop_monitor/config/reference_truck.yaml").is_file()
+    assert (inst / "share/hop_monitor/package.xml").is_file()
+    assert (inst / "share/ament_index/resource_index/packages/hop_monitor").is_file()
+    assert (inst / f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages/hop_monitor/stability.py").is_file()
+
+
+def test_installed_cli_runs_from_the_install_space(colcon_ws, tmp_path):
+    exe = colcon_ws / "install/hop_monitor/lib/hop_monitor/hop-monitor"
+    out = subprocess.run([str(exe), "point", "--speed-kmh", "40", "--grade-percent", "-10", "--payload-t", "227",
+                          "--json"], cwd=tmp_path, env=_env(colcon_ws), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["verdict"] in {"STABLE", "POTENTIALLY_UNSTABLE", "UNSTABLE"}
+    where = subprocess.run([sys.executable, "-c", "import hop_monitor.params as p; print(p.__file__); "
+                            "print(p.default_config_path())"], cwd=tmp_path, env=_env(colcon_ws),
+                           capture_output=True, text=True, timeout=60)
+    module, config = where.stdout.split()
+    assert module.startswith(str(colcon_ws / "install")), "imported the source tree, not the install"
+    assert config == str(colcon_ws / "install/hop_monitor/share/hop_monitor/config/reference_truck.yaml")
+
+
+def test_package_xml_is_format_3_ament_python():
+    from catkin_pkg.package import parse_package
+    pkg = parse_package(str(REPO / "package.xml"))
+    assert pkg.package_format == 3 and pkg.name == "hop_monitor"
+    assert pkg.get_build_type() == "ament_python"
+    deps = {d.name for d in pkg.exec_depends}
+    assert {"rclpy", "std_msgs", "diagnostic_msgs", "nav_msgs", "geometry_msgs", "python3-numpy",
+            "python3-scipy"} <= deps
