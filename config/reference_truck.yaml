@@ -51,6 +51,10 @@ hop_monitor:
       exit_cycles: 10
       hysteresis: 0.01
       top_speed_mps: 15.64
-      safe_speed_steps: 120
+      safe_speed_steps: 32
       uncertainty_fraction: 0.15
       uncertainty_levels: 3
+    input:
+      speed_type: "float64"
+      grade_unit: "percent"
+      payload_unit: "tonnes"

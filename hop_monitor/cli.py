@@ -198,8 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--duration", type=_finite, default=None, metavar="S",
                     help="seconds of telemetry to run (default: one whole haul cycle)")
     dm.add_argument("--forever", action="store_true", help="loop the haul cycle until Ctrl-C")
-    dm.add_argument("--speedup", type=_finite, default=4.0, metavar="X",
-                    help="telemetry time runs X times faster than wall time (default 4)")
+    dm.add_argument("--speedup", type=_finite, default=10.0, metavar="X",
+                    help="sim time (/clock) runs X times faster than wall time (default 10)")
     dm.set_defaults(func=_cmd_demo)
     return p
 

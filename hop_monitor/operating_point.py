@@ -30,14 +30,16 @@ class Feasibility(enum.IntFlag):
     REAR_WHEEL_LIFT = 2  # N_r0 <= 0
     TRACTION_LIMIT = 4  # mu_r0 beyond the traction curve's maximum
     POWER_LIMIT = 8  # driving (or retarding) power above the limit
-    INVALID_INPUT = 16  # non-finite input or speed below MIN_SPEED_MPS
+    INVALID_INPUT = 16  # non-finite input or model quantity
+    BELOW_MIN_SPEED = 32  # standstill or creeping: the slip model needs omega > 0
 
     def describe(self) -> str:
         if self == Feasibility.OK:
             return "feasible"
         names = {Feasibility.FRONT_WHEEL_LIFT: "front wheel lift", Feasibility.REAR_WHEEL_LIFT: "rear wheel lift",
                  Feasibility.TRACTION_LIMIT: "traction limit", Feasibility.POWER_LIMIT: "power limit",
-                 Feasibility.INVALID_INPUT: "invalid input"}
+                 Feasibility.INVALID_INPUT: "invalid input",
+                 Feasibility.BELOW_MIN_SPEED: f"speed below {MIN_SPEED_MPS} m/s"}
         return ", ".join(text for flag, text in names.items() if self & flag)
 
 
@@ -90,7 +92,8 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     N_r = (W * a * cb + h * along + (h - h_f) * rho * W * cb) / denom
 
     finite = np.isfinite(V) & np.isfinite(beta) & np.isfinite(ax) & np.isfinite(N_f) & np.isfinite(N_r)
-    invalid = ~finite | ~(V >= MIN_SPEED_MPS)
+    invalid = ~finite
+    slow = finite & ~(V >= MIN_SPEED_MPS)
     front_lift = finite & ~(N_f > 0)
     rear_lift = finite & ~(N_r > 0)
     ok_load = finite & ~front_lift & ~rear_lift
@@ -103,7 +106,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     log_arg = 1.0 - (mu - rho) / TRACTION_ASYMPTOTE
     mu_max = TRACTION_ASYMPTOTE * (1.0 - np.exp(-C)) + rho
     traction = ok_load & ~((mu <= mu_max) & (log_arg > 0))
-    ok = ok_load & ~traction & ~invalid
+    ok = ok_load & ~traction & ~invalid & ~slow
     s = -np.log(np.where(ok, log_arg, 1.0)) / C
     lam = TRACTION_ASYMPTOTE * C * np.exp(-C * s)  # dmu/ds at s_r0
     omega = V / (r_r * (1.0 - s))
@@ -118,7 +121,8 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
              | rear_lift * np.uint8(Feasibility.REAR_WHEEL_LIFT)
              | traction * np.uint8(Feasibility.TRACTION_LIMIT)
              | power_limit * np.uint8(Feasibility.POWER_LIMIT)
-             | invalid * np.uint8(Feasibility.INVALID_INPUT)).astype(np.uint8)
+             | invalid * np.uint8(Feasibility.INVALID_INPUT)
+             | slow * np.uint8(Feasibility.BELOW_MIN_SPEED)).astype(np.uint8)
     nan = np.nan
     bc = lambda x: np.broadcast_to(x, shape)  # noqa: E731
     return OperatingPoint(

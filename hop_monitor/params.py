@@ -31,6 +31,7 @@ __all__ = [
     "ParamSpec",
     "TRUCK_PARAMS",
     "MONITOR_PARAMS",
+    "INPUT_PARAMS",
     "ALL_PARAMS",
     "NODE_NAME",
     "default_config_path",
@@ -129,8 +130,8 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
        default=0.01, read_only=False),
     _f("monitor.top_speed_mps", "top speed considered by max_safe_speed", "m/s", 0.5, 60.0,
        default=15.64, read_only=False),
-    ParamSpec("monitor.safe_speed_steps", int, "speeds scanned by max_safe_speed", "", 2, 2000,
-              default=120, read_only=False),
+    ParamSpec("monitor.safe_speed_steps", int, "speeds scanned (then interpolated) by max_safe_speed", "", 2, 2000,
+              default=32, read_only=False),
     _f("monitor.uncertainty_fraction", "relative +- spread of the robust-margin uncertainty set",
        "", 0.0, 0.9, default=0.15, read_only=False),
     ParamSpec("monitor.uncertainty_levels", int,
@@ -138,7 +139,18 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
               default=3, read_only=False),
 )
 
-ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS
+# How inputs are read (node and replay alike).
+INPUT_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("input.speed_type", str, "message type on 'speed': std_msgs/Float64 (m/s), nav_msgs/Odometry "
+              "or geometry_msgs/TwistStamped (twist.linear.x)", default="float64",
+              choices=("float64", "odometry", "twist_stamped")),
+    ParamSpec("input.grade_unit", str, "unit of the std_msgs/Float64 on 'grade', positive uphill",
+              default="percent", choices=("percent", "degrees", "radians")),
+    ParamSpec("input.payload_unit", str, "unit of the std_msgs/Float64 on 'payload'", default="tonnes",
+              choices=("tonnes", "kg")),
+)
+
+ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS
 _BY_NAME: dict[str, ParamSpec] = {p.name: p for p in ALL_PARAMS}
 
 

@@ -96,7 +96,8 @@ def test_wheel_lift_flags():
 def test_invalid_speed_is_flagged_not_computed(truck):
     vp = truck.at_payload(0.0)
     op = operating_point(vp, np.array([np.nan, np.inf, -1.0, 0.0, 5.0]), 0.0)
-    assert list(op.flags & Feasibility.INVALID_INPUT) == [16, 16, 16, 16, 0]
+    assert list(op.flags & Feasibility.INVALID_INPUT) == [16, 16, 0, 0, 0]
+    assert list(op.flags & Feasibility.BELOW_MIN_SPEED) == [0, 0, 32, 32, 0]
     assert np.isnan(op.slip[:4]).all() and np.isfinite(op.slip[4])
 
 

@@ -1,0 +1,429 @@
+"""The onboard monitor, ROS-free: estimates -> operating point -> verdict -> outputs.
+
+The node feeds ``Monitor.feed`` from its subscriptions and calls
+``Monitor.step`` on its timer; the offline replay calls the very same methods
+in message-time order, so live and offline verdicts agree.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
+
+import numpy as np
+
+from .dynamics import matrices, state_matrix
+from .estimator import GRADE, PAYLOAD, REJECT_REASONS, SPEED, InputFilter
+from .operating_point import MIN_SPEED_MPS, Feasibility
+from .stability import DiagnosticLevel, ModelOptions, StabilityClass, classify, damping_ratio, evaluate
+from .truck import TruckDescription, VehicleParams
+
+__all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
+           "MODE_FIELDS", "STATUS_NAME"]
+
+INPUTS = ("speed", "grade", "payload")
+STATUS_NAME = "hop_monitor: power hop"
+MODE_FIELDS = ("sigma_per_s", "omega_rad_s", "zeta", "frequency_hz", "passive_zeta", "label")
+FUTURE_TOLERANCE_S = 0.5  # a stamp further ahead of the clock than this is rejected
+BACKWARD_JUMP_S = 0.5  # the clock going back more than this resets filters and hysteresis
+# Standstill band (m/s): below ENTER the truck counts as stopped until it passes EXIT, so a
+# noisy speed near zero does not flap between "standstill" and a verdict.
+STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS = 0.5, 1.0
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Monitor and model settings (``monitor.*`` parameters)."""
+
+    zeta_sm: float = 0.05
+    full_pitch: bool = False
+    power_includes_slip: bool = True
+    use_acceleration: bool = True
+    input_timeout_s: float = 1.0
+    enter_cycles: int = 3
+    exit_cycles: int = 10
+    hysteresis: float = 0.01
+    top_speed_mps: float = 15.64
+    safe_speed_steps: int = 32
+    uncertainty_fraction: float = 0.15
+    uncertainty_levels: int = 3
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> "MonitorSettings":
+        names = {f.name for f in fields(cls)}
+        alias = {"full_pitch_equation": "full_pitch", "power_check_includes_slip": "power_includes_slip"}
+        kw = {}
+        for key, value in params.items():
+            if key.startswith("monitor."):
+                name = alias.get(key[8:], key[8:])
+                if name in names:
+                    kw[name] = value
+        return cls(**kw)
+
+    @property
+    def model_options(self) -> ModelOptions:
+        # Onboard the power check is advisory: the truck *is* at that speed.
+        return ModelOptions(zeta_sm=self.zeta_sm, full_pitch=self.full_pitch,
+                            power_includes_slip=self.power_includes_slip, power_limit_infeasible=False)
+
+
+class Hysteresis:
+    """Warning state machine, so the verdict does not flap (design.md "Warnings").
+
+    * entering the warning band needs ``enter_cycles`` consecutive cycles in it;
+    * UNSTABLE is reported at once, and held until ``exit_cycles`` cycles without
+      a growing mode (then the warning continues as POTENTIALLY_UNSTABLE);
+    * leaving the band needs margin >= ``hysteresis`` for ``exit_cycles`` cycles.
+    STALE and INFEASIBLE pass through and freeze the counters; a warning stays.
+    """
+
+    def __init__(self, enter_cycles: int, exit_cycles: int, hysteresis: float) -> None:
+        self.enter_cycles, self.exit_cycles, self.hysteresis = enter_cycles, exit_cycles, hysteresis
+        self.reset()
+
+    def reset(self) -> None:
+        self.active = False  # a warning (POTENTIALLY_UNSTABLE or UNSTABLE) is being reported
+        self.unstable = False
+        self._enter = 0
+        self._exit = 0
+        self._calm = 0
+
+    def step(self, raw: StabilityClass, margin: float) -> StabilityClass:
+        if raw in (StabilityClass.STALE, StabilityClass.INFEASIBLE):
+            self._enter = self._exit = self._calm = 0
+            return raw
+        if raw == StabilityClass.UNSTABLE:
+            self.active, self.unstable = True, True
+            self._enter = self._exit = self._calm = 0
+            return raw
+        if self.unstable:
+            self._calm += 1
+            if self._calm < self.exit_cycles:
+                return StabilityClass.UNSTABLE
+            self.unstable, self._calm = False, 0
+        if self.active:
+            self._exit = self._exit + 1 if margin >= self.hysteresis else 0
+            if self._exit >= self.exit_cycles:
+                self.active, self._exit = False, 0
+                return StabilityClass.STABLE
+            return StabilityClass.POTENTIALLY_UNSTABLE
+        self._enter = self._enter + 1 if raw == StabilityClass.POTENTIALLY_UNSTABLE else 0
+        if self._enter >= self.enter_cycles:
+            self.active, self._enter = True, 0
+            return StabilityClass.POTENTIALLY_UNSTABLE
+        return StabilityClass.STABLE
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One oscillatory mode (upper-half-plane eigenvalue) at the operating point."""
+
+    sigma_per_s: float
+    omega_rad_s: float
+    zeta: float
+    frequency_hz: float
+    passive_zeta: float  # same truck and payload, tyre terms only, no traction coupling
+    label: str  # "bounce" or "pitch", from the eigenvector
+
+    def as_row(self) -> list[float]:
+        return [self.sigma_per_s, self.omega_rad_s, self.zeta, self.frequency_hz, self.passive_zeta,
+                0.0 if self.label == "bounce" else 1.0]
+
+
+@dataclass(frozen=True)
+class InputStatus:
+    name: str
+    level: DiagnosticLevel
+    message: str
+    values: dict[str, str]
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """Everything one cycle publishes."""
+
+    time_s: float
+    verdict: StabilityClass  # after hysteresis
+    raw_class: StabilityClass
+    margin: float
+    robust_margin: float
+    zeta_min: float
+    frequency_hz: float
+    growth_rate_per_s: float
+    max_safe_speed_mps: float
+    modes: tuple[Mode, ...]
+    level: DiagnosticLevel
+    message: str
+    values: dict[str, str]
+    inputs: tuple[InputStatus, ...] = field(default=())
+
+
+def _fmt(x: float, spec: str = ".4g") -> str:
+    return "nan" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def label_modes(eigvals: np.ndarray, eigvecs: np.ndarray, half_wheelbase_m: float) -> list[tuple[complex, str]]:
+    """Oscillatory eigenvalues (omega > 0) with a bounce/pitch label from the eigenvector.
+
+    A mode is pitch-dominated when the pitch angle times half the wheelbase (the
+    axle displacement it causes) exceeds the bounce displacement.
+    """
+    out = []
+    for k, s in enumerate(eigvals):
+        if s.imag > 1e-12 * abs(s):
+            z, theta = abs(eigvecs[0, k]), abs(eigvecs[1, k])
+            out.append((complex(s), "pitch" if theta * half_wheelbase_m > z else "bounce"))
+    return sorted(out, key=lambda e: e[0].imag)
+
+
+class Monitor:
+    """The monitor core. Times are seconds on the node clock (or message time offline)."""
+
+    def __init__(self, truck: TruckDescription, settings: MonitorSettings = MonitorSettings()) -> None:
+        self.truck = truck
+        self.settings = settings
+        self.filters: dict[str, InputFilter] = {
+            "speed": InputFilter(SPEED),
+            "grade": InputFilter(GRADE),
+            "payload": InputFilter(PAYLOAD, hi=1.5 * max(truck.payload_capacity_kg, 1.0)),
+        }
+        self.hysteresis = Hysteresis(settings.enter_cycles, settings.exit_cycles, settings.hysteresis)
+        self._arrivals: dict[str, deque[float]] = {n: deque(maxlen=50) for n in INPUTS}
+        self.clock_resets = 0
+        self.eigen_failures = 0
+        self.cycles = 0
+        self._last_now: float | None = None
+        self.standstill = False
+        self._build_uncertainty()
+
+    # ------------------------------------------------------------ settings
+    def update_settings(self, **changes: Any) -> None:
+        """Apply live-safe setting changes (thresholds, hysteresis, filters)."""
+        self.settings = replace(self.settings, **changes)
+        h = self.hysteresis
+        h.enter_cycles, h.exit_cycles, h.hysteresis = (self.settings.enter_cycles, self.settings.exit_cycles,
+                                                       self.settings.hysteresis)
+        self._build_uncertainty()
+
+    def _build_uncertainty(self) -> None:
+        """Multipliers of the robust-margin set: levels^5 combinations of
+        (front tyre stiffness, rear tyre stiffness, tyre damping, I_yy, CG height)."""
+        s = self.settings
+        lv = np.linspace(1 - s.uncertainty_fraction, 1 + s.uncertainty_fraction, s.uncertainty_levels) \
+            if s.uncertainty_levels > 1 else np.ones(1)
+        grid = np.meshgrid(*([lv] * 5), indexing="ij")
+        self._unc = np.stack([g.ravel() for g in grid], axis=-1)  # (levels^5, 5)
+        # from the reference study's lowest speed, 8 km/h (model.md §5), to the top speed
+        self._scan = np.linspace(min(8.0 / 3.6, s.top_speed_mps), s.top_speed_mps, s.safe_speed_steps)
+
+    def reset(self) -> None:
+        """Forget filter state and hysteresis (a backward clock jump, a looped bag)."""
+        for f in self.filters.values():
+            f.reset()
+        for a in self._arrivals.values():
+            a.clear()
+        self.hysteresis.reset()
+        self.standstill = False
+
+    # ------------------------------------------------------------ inputs
+    def feed(self, name: str, stamp_s: float, value: float, now_s: float | None = None) -> str | None:
+        """One raw input in SI units (speed m/s, grade rad, payload kg). Returns a reject reason or None."""
+        f = self.filters[name]
+        if now_s is not None and math.isfinite(stamp_s) and stamp_s > now_s + FUTURE_TOLERANCE_S:
+            f.rejected["future_stamp"] += 1
+            return "future_stamp"
+        reason = f.update(stamp_s, value)
+        if reason is None:
+            self._arrivals[name].append(stamp_s)
+        return reason
+
+    def rejected_counts(self) -> dict[str, int]:
+        return {f"{n}.{r}": c for n, f in self.filters.items() for r, c in f.rejected.items()}
+
+    def _input_status(self, name: str, now: float, smp) -> InputStatus:
+        f = self.filters[name]
+        arr = self._arrivals[name]
+        rate = (len(arr) - 1) / (arr[-1] - arr[0]) if len(arr) > 1 and arr[-1] > arr[0] else 0.0
+        rejected = sum(f.rejected.values())
+        values = {"age_s": _fmt(smp.age_s if smp else math.nan), "rate_hz": _fmt(rate, ".3g"),
+                  "accepted": str(f.accepted), "rejected": str(rejected), "steps": str(f.steps)}
+        values.update({f"rejected_{r}": str(c) for r, c in f.rejected.items()})
+        if smp is None:
+            return InputStatus(name, DiagnosticLevel.STALE, "never received", values)
+        if smp.age_s > self.settings.input_timeout_s:
+            return InputStatus(name, DiagnosticLevel.STALE,
+                               f"stale: last accepted sample {smp.age_s:.2f} s ago", values)
+        level = DiagnosticLevel.WARN if rejected and f.rejected["outlier"] + f.rejected["non_finite"] \
+            + f.rejected["out_of_range"] > 0.05 * max(f.accepted, 1) else DiagnosticLevel.OK
+        return InputStatus(name, level, f"fresh, {rate:.1f} Hz" + (", many rejected" if level else ""), values)
+
+    # ------------------------------------------------------------ cycle
+    def step(self, now_s: float) -> CycleResult:
+        """One verdict cycle at clock time ``now_s``."""
+        self.cycles += 1
+        if self._last_now is not None and now_s < self._last_now - BACKWARD_JUMP_S:
+            self.reset()
+            self.clock_resets += 1
+        self._last_now = now_s
+        samples = {n: self.filters[n].sample(now_s) for n in INPUTS}
+        inputs = tuple(self._input_status(n, now_s, samples[n]) for n in INPUTS)
+        stale = [s for s in inputs if s.level == DiagnosticLevel.STALE]
+        if stale:
+            self.hysteresis.step(StabilityClass.STALE, math.nan)
+            why = "; ".join(f"{s.name} {s.message}" for s in stale)
+            return self._empty(now_s, StabilityClass.STALE, DiagnosticLevel.STALE, f"STALE: {why}", inputs, samples)
+        speed = samples["speed"].value
+        accel = samples["speed"].rate if self.settings.use_acceleration else 0.0
+        grade = samples["grade"].value
+        payload = min(max(samples["payload"].value, 0.0), 1.5 * self.truck.payload_capacity_kg)
+        self.standstill = speed < (STANDSTILL_EXIT_MPS if self.standstill else STANDSTILL_ENTER_MPS)
+        if self.standstill and math.isfinite(speed):
+            self.hysteresis.step(StabilityClass.INFEASIBLE, math.nan)
+            return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.OK,
+                               f"INFEASIBLE: standstill (speed {speed:.2f} m/s): no power hop possible, "
+                               "model not applicable", inputs, samples,
+                               {"speed_mps": _fmt(speed), "payload_t": _fmt(payload / 1000)})
+        try:
+            return self._evaluate(now_s, speed, accel, grade, payload, inputs, samples)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            self.eigen_failures += 1
+            self.hysteresis.step(StabilityClass.INFEASIBLE, math.nan)
+            return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.ERROR,
+                               f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})", inputs, samples)
+
+    def _robust_margin(self, vp: VehicleParams, speed: float, grade: float, accel: float) -> float:
+        """Worst margin over the uncertainty set at the current operating point, one batched call."""
+        unc = self._unc
+        vpu = vp.replace(k_front_n_per_m=vp.k_front_n_per_m * unc[:, 0], k_rear_n_per_m=vp.k_rear_n_per_m * unc[:, 1],
+                         c_front_n_s_per_m=vp.c_front_n_s_per_m * unc[:, 2],
+                         c_rear_n_s_per_m=vp.c_rear_n_s_per_m * unc[:, 2],
+                         iyy_kg_m2=vp.iyy_kg_m2 * unc[:, 3], h_m=vp.h_m * unc[:, 4])
+        margins = evaluate(vpu, speed, grade, accel, self.settings.model_options).margin
+        finite = np.isfinite(margins)
+        return float(np.min(margins[finite])) if finite.any() else math.nan
+
+    def _max_safe_speed(self, scan_margin: np.ndarray) -> float:
+        """Highest speed such that every speed from 8 km/h up to it is clear (margin > 0).
+
+        The scan is coarse; the crossing is placed by linear interpolation of the
+        margin between the last clear and the first warning speed. NaN: even the
+        lowest speed is in the warning band.
+        """
+        clear = scan_margin > 0  # NaN (infeasible) is not clear
+        if not clear[0]:
+            return math.nan
+        if clear.all():
+            return float(self._scan[-1])
+        k = int(np.argmin(clear))  # first speed in the band
+        m0, m1 = scan_margin[k - 1], scan_margin[k]
+        v0, v1 = self._scan[k - 1], self._scan[k]
+        if not np.isfinite(m1):
+            return float(v0)
+        return float(v0 + (v1 - v0) * m0 / (m0 - m1))
+
+    def _evaluate(self, now, speed, accel, grade, payload, inputs, samples) -> CycleResult:
+        s = self.settings
+        vp = self.truck.at_payload(payload)
+        # one batched call: [the case, then the steady speed scan for max_safe_speed]
+        speeds = np.concatenate([[speed], self._scan])
+        accels = np.concatenate([[accel], np.zeros(len(self._scan))])
+        v = evaluate(vp, speeds, grade, accels, s.model_options)
+        raw = StabilityClass(int(v.stability_class[0]))
+        flags = Feasibility(int(v.flags[0]))
+        op = v.op
+        opv = {"speed_mps": _fmt(speed), "accel_mps2": _fmt(accel), "grade_percent": _fmt(100 * math.tan(grade)),
+               "payload_t": _fmt(payload / 1000), "mass_kg": _fmt(float(vp.mass_kg)),
+               "load_front_n": _fmt(float(op.load_front_n[0])), "load_rear_n": _fmt(float(op.load_rear_n[0])),
+               "mu": _fmt(float(op.mu[0])), "slip": _fmt(float(op.slip[0])), "power_w": _fmt(float(op.power_w[0]))}
+        if raw == StabilityClass.INFEASIBLE:
+            self.hysteresis.step(raw, math.nan)
+            if flags & Feasibility.BELOW_MIN_SPEED and not flags & Feasibility.INVALID_INPUT:
+                return self._empty(now, raw, DiagnosticLevel.OK,
+                                   f"INFEASIBLE: standstill ({flags.describe()}): no power hop possible, "
+                                   "model not applicable", inputs, samples, opv)
+            if flags & Feasibility.INVALID_INPUT:
+                self.eigen_failures += 1
+                return self._empty(now, raw, DiagnosticLevel.ERROR,
+                                   "ERROR: non-finite model matrices or eigenvalues; verdict withheld",
+                                   inputs, samples, opv)
+            return self._empty(now, raw, DiagnosticLevel.WARN,
+                               f"INFEASIBLE: {flags.describe()} at this operating point: model not applicable",
+                               inputs, samples, opv)
+        margin = float(v.margin[0])
+        verdict = self.hysteresis.step(raw, margin)
+        max_safe = self._max_safe_speed(v.margin[1:])
+        robust_margin = self._robust_margin(vp, speed, grade, accel)
+        modes = self._modes(vp, v)
+        level, message = self._message(verdict, raw, margin, modes, float(v.growth_rate_per_s[0]), max_safe, flags,
+                                       float(op.power_w[0]))
+        values = {"margin": _fmt(margin), "robust_margin": _fmt(robust_margin), "zeta_min": _fmt(float(v.zeta_min[0])),
+                  "zeta_sm": _fmt(s.zeta_sm), "raw_class": raw.name,
+                  "frequency_hz": _fmt(float(v.frequency_hz[0])),
+                  "growth_rate_per_s": _fmt(float(v.growth_rate_per_s[0])), "D": _fmt(float(v.D[0])),
+                  "H_hat": _fmt(float(v.H_hat[0])), "max_safe_speed_mps": _fmt(max_safe), **opv,
+                  **self._common_values(inputs)}
+        return CycleResult(now, verdict, raw, margin, robust_margin, float(v.zeta_min[0]), float(v.frequency_hz[0]),
+                           float(v.growth_rate_per_s[0]), max_safe, modes, level, message, values, inputs)
+
+    def _modes(self, vp: VehicleParams, v) -> tuple[Mode, ...]:
+        """Label the case's oscillatory modes and attach their passive damping ratios."""
+        half_l = 0.5 * self.truck.wheelbase_m
+        A = state_matrix(type(v.mx)(v.mx.mass_diag[0], v.mx.damping[0], v.mx.stiffness[0]))
+        w, vec = np.linalg.eig(A)
+        active = label_modes(w, vec, half_l)
+        op0 = type(v.op)(**{f.name: np.asarray(getattr(v.op, f.name))[0] for f in fields(v.op)})
+        passive_mx = matrices(vp, op0, full_pitch=self.settings.full_pitch, traction_coupling=False)
+        pw, pvec = np.linalg.eig(state_matrix(passive_mx))
+        passive = label_modes(pw, pvec, half_l)
+        out = []
+        for s, label in active:
+            same = [p for p, lab in passive if lab == label] or [p for p, _ in passive]
+            p = min(same, key=lambda p: abs(p.imag - s.imag)) if same else complex(math.nan)
+            out.append(Mode(s.real, s.imag, float(damping_ratio(s)), s.imag / (2 * math.pi),
+                            float(damping_ratio(p)), label))
+        return tuple(sorted(out, key=lambda m: m.zeta))
+
+    def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w) -> tuple[DiagnosticLevel, str]:
+        s = self.settings
+        m = modes[0] if modes else None
+        if m is None:
+            desc, cause = "no oscillatory mode", ""
+        else:
+            took = m.passive_zeta - m.zeta
+            desc = f"{m.label} mode {m.frequency_hz:.2f} Hz, zeta {m.zeta:.3f} (passive {m.passive_zeta:.3f}"
+            desc += f", operating point took away {took:.3f})" if took > 0 else f", operating point added {-took:.3f})"
+            if m.passive_zeta <= s.zeta_sm:
+                cause = ("inherent: the truck's own tyre damping is below zeta_SM at any speed; "
+                         "check tyre damping in the config or raise it")
+            else:
+                cause = "driving-induced: traction coupling at this speed/grade/payload"
+                if math.isfinite(max_safe):
+                    cause += f"; slow to <= {max_safe * 3.6:.0f} km/h"
+        if verdict == StabilityClass.UNSTABLE:
+            now = f"power hop grows at {growth:.3f} 1/s" if raw == StabilityClass.UNSTABLE else \
+                f"held: was growing within the last {s.exit_cycles} cycles (margin now {margin:+.3f})"
+            level, msg = DiagnosticLevel.ERROR, f"UNSTABLE: {now}; {desc}; cut power or speed"
+        elif verdict == StabilityClass.POTENTIALLY_UNSTABLE:
+            level, msg = DiagnosticLevel.WARN, f"POTENTIALLY_UNSTABLE: margin {margin:+.3f}; {desc}; {cause}"
+        else:
+            level, msg = DiagnosticLevel.OK, f"STABLE: margin {margin:+.3f}; least damped {desc}"
+        if flags & Feasibility.POWER_LIMIT:
+            level = max(level, DiagnosticLevel.WARN)
+            msg += (f"; power {power_w / 1e6:.2f} MW exceeds the rated {self.truck.power_max_w / 1e6:.2f} MW: "
+                    "check the config or the speed/grade/payload sensors")
+        return level, msg
+
+    def _common_values(self, inputs) -> dict[str, str]:
+        vals = {f"{s.name}_age_s": s.values["age_s"] for s in inputs}
+        vals.update({f"rejected.{k}": str(c) for k, c in self.rejected_counts().items()})
+        vals.update({"clock_resets": str(self.clock_resets), "eigen_failures": str(self.eigen_failures),
+                     "warning_active": str(self.hysteresis.active).lower()})
+        return vals
+
+    def _empty(self, now, cls, level, message, inputs, samples, opv=None) -> CycleResult:
+        nan = math.nan
+        values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": cls.name,
+                  **(opv or {}), **self._common_values(inputs)}
+        return CycleResult(now, cls, cls, nan, nan, nan, nan, nan, nan, (), level, message, values, inputs)

@@ -1,0 +1,248 @@
+"""``hop_monitor_node``: the rclpy shell around ``monitor.Monitor`` (design.md "The node").
+
+Inputs (relative, remappable, sensor-data QoS, QoS overridable): ``speed``,
+``grade``, ``payload``. Outputs: ``~/margin``, ``~/robust_margin``,
+``~/verdict`` (latched), ``~/modes``, ``~/max_safe_speed``, ``/diagnostics``.
+All physics is in the core; this module converts units and messages only.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from typing import Any, Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
+
+from .errors import ConfigError
+from .monitor import INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
+from .operating_point import grade_percent_to_rad
+from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, load_params_file, validate_params, \
+    validate_value
+from .stability import DiagnosticLevel
+from .truck import TruckDescription
+
+__all__ = ["HopMonitorNode", "main", "OUTPUT_QOS", "VERDICT_QOS", "grade_to_rad", "payload_to_kg"]
+
+OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Settings that may change while the node runs (the rest are read-only).
+LIVE = {p.name for p in ALL_PARAMS if not p.read_only}
+
+
+def grade_to_rad(value: float, unit: str) -> float:
+    if unit == "percent":
+        return float(grade_percent_to_rad(value))
+    return math.radians(value) if unit == "degrees" else float(value)
+
+
+def payload_to_kg(value: float, unit: str) -> float:
+    return value * 1000.0 if unit == "tonnes" else float(value)
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=f"{spec.description}" + (f" [{spec.unit}]" if spec.unit else ""),
+                            read_only=spec.read_only)
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    elif spec.kind is float and spec.lo is not None and spec.hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
+        if spec.lo_open:
+            d.additional_constraints = f"must be > {spec.lo:g}"
+    elif spec.kind is int and spec.lo is not None and spec.hi is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    return d
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class HopMonitorNode(Node):
+    """Subscribes to speed/grade/payload, publishes margin, verdict, modes, advisory, diagnostics."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        defaults = load_params_file(default_config_path())
+        for spec in ALL_PARAMS:
+            try:
+                self.declare_parameter(spec.name, defaults[spec.name], _descriptor(spec))
+            except ParameterException as exc:  # out of range or wrong type at start-up
+                raise ConfigError(f"parameter {spec.name}: {exc}") from None
+        params = validate_params({s.name: self.get_parameter(s.name).value for s in ALL_PARAMS},
+                                 source="parameters")
+        self.truck = TruckDescription.from_params(params, source="parameters")
+        self.params = params
+        self.monitor = Monitor(self.truck, MonitorSettings.from_params(params))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        # ---- inputs
+        sensor = dict(qos_profile=qos_profile_sensor_data,
+                      qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        speed_type = params["input.speed_type"]
+        if speed_type == "odometry":
+            self.create_subscription(Odometry, "speed", lambda m: self._feed_stamped(
+                "speed", m.header.stamp, m.twist.twist.linear.x), **sensor)
+        elif speed_type == "twist_stamped":
+            self.create_subscription(TwistStamped, "speed", lambda m: self._feed_stamped(
+                "speed", m.header.stamp, m.twist.linear.x), **sensor)
+        else:
+            self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **sensor)
+        grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
+        self.create_subscription(Float64, "grade", lambda m: self._feed_now(
+            "grade", grade_to_rad(m.data, grade_unit)), **sensor)
+        self.create_subscription(Float64, "payload", lambda m: self._feed_now(
+            "payload", payload_to_kg(m.data, payload_unit)), **sensor)
+
+        # ---- outputs
+        self.pub_margin = self.create_publisher(Float64, "~/margin", OUTPUT_QOS)
+        self.pub_robust = self.create_publisher(Float64, "~/robust_margin", OUTPUT_QOS)
+        self.pub_verdict = self.create_publisher(String, "~/verdict", VERDICT_QOS)
+        self.pub_modes = self.create_publisher(Float64MultiArray, "~/modes", OUTPUT_QOS)
+        self.pub_safe = self.create_publisher(Float64, "~/max_safe_speed", OUTPUT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
+        self.last_result: CycleResult | None = None
+        self._last_verdict: str | None = None
+        self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
+        self.get_logger().info(
+            f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
+            f"{params['monitor.zeta_sm']:g}; inputs {self.resolve_topic_name('speed')}, "
+            f"{self.resolve_topic_name('grade')}, {self.resolve_topic_name('payload')}")
+
+    # ------------------------------------------------------------ time and inputs
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _feed_now(self, name: str, value: float) -> None:
+        now = self.now_s()
+        self.monitor.feed(name, now, value, now)
+
+    def _feed_stamped(self, name: str, stamp, value: float) -> None:
+        now = self.now_s()
+        t = _stamp_s(stamp)
+        self.monitor.feed(name, t if t > 0 else now, value, now)
+
+    # ------------------------------------------------------------ parameters
+    def _on_set_parameters(self, changes: Sequence[rclpy.parameter.Parameter]) -> SetParametersResult:
+        updates: dict[str, Any] = {}
+        for p in changes:
+            if p.name not in {s.name for s in ALL_PARAMS}:
+                continue  # use_sim_time, qos overrides: rclpy's own
+            if p.name not in LIVE:
+                return SetParametersResult(successful=False, reason=f"{p.name} is read-only while the node runs")
+            try:
+                value = validate_value(p.name, p.value)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            updates[p.name] = value
+        if updates:
+            settings = MonitorSettings.from_params({**self.params, **updates})
+            self.params.update(updates)
+            self.monitor.update_settings(**{k: getattr(settings, k) for k in settings.__dataclass_fields__})
+            self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v}" for k, v in updates.items()))
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ cycle
+    def _tick(self) -> None:
+        r = self.monitor.step(self.now_s())
+        self.last_result = r
+        self.publish_result(r)
+
+    def publish_result(self, r: CycleResult) -> None:
+        self.pub_margin.publish(Float64(data=r.margin))
+        self.pub_robust.publish(Float64(data=r.robust_margin))
+        self.pub_safe.publish(Float64(data=r.max_safe_speed_mps))
+        if r.verdict.name != self._last_verdict:  # latched: publish on change
+            self.pub_verdict.publish(String(data=r.verdict.name))
+            self._last_verdict = r.verdict.name
+        rows = [x for m in r.modes for x in m.as_row()]
+        self.pub_modes.publish(Float64MultiArray(data=rows, layout=_modes_layout(len(r.modes))))
+        self.pub_diag.publish(self._diagnostics(r))
+
+    def _diagnostics(self, r: CycleResult) -> DiagnosticArray:
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        status = [_status(STATUS_NAME, r.level, r.message, self.truck.id, r.values)]
+        for s in r.inputs:
+            status.append(_status(f"hop_monitor: input {self.resolve_topic_name(s.name)}", s.level, s.message,
+                                  self.truck.id, s.values))
+        msg.status = status
+        return msg
+
+    def publish_final_stale(self, why: str = "node shutting down") -> None:
+        """Last word before exit: STALE on every status, NaN margin."""
+        r = self.last_result
+        values = dict(r.values) if r else {}
+        values["margin"] = "nan"
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [_status(STATUS_NAME, DiagnosticLevel.STALE, f"STALE: {why}", self.truck.id, values)]
+        self.pub_diag.publish(msg)
+        self.pub_verdict.publish(String(data="STALE"))
+        self.pub_margin.publish(Float64(data=math.nan))
+
+
+def _modes_layout(n: int):
+    from std_msgs.msg import MultiArrayLayout
+    return MultiArrayLayout(dim=[
+        MultiArrayDimension(label="mode", size=n, stride=n * len(MODE_FIELDS)),
+        MultiArrayDimension(label=",".join(MODE_FIELDS) + " (label: 0=bounce, 1=pitch)", size=len(MODE_FIELDS),
+                            stride=len(MODE_FIELDS))], data_offset=0)
+
+
+def _status(name: str, level: DiagnosticLevel, message: str, hardware_id: str, values: dict[str, str]) -> DiagnosticStatus:
+    return DiagnosticStatus(level=bytes([int(level)]), name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+
+def spin_until_signal(node: Node, executor: SingleThreadedExecutor, stop: Callable[[], bool]) -> None:
+    while rclpy.ok(context=node.context) and not stop():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: ``hop_monitor_node [--ros-args --params-file F -p name:=value -r from:=to]``."""
+    args = list(sys.argv if argv is None else argv)
+    stopping: list[str] = []
+
+    def _on_signal(signum, _frame):
+        stopping.append(signal.Signals(signum).name)
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    node = None
+    try:
+        node = HopMonitorNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spin_until_signal(node, executor, lambda: bool(stopping))
+        node.publish_final_stale(f"node stopped by {stopping[0]}" if stopping else "context shut down")
+        executor.spin_once(timeout_sec=0.05)
+        return 0
+    except ConfigError as exc:
+        sys.stderr.write(f"hop_monitor_node: error: {exc}\n")
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

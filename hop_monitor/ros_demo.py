@@ -1,0 +1,154 @@
+"""``hop-monitor demo``: the live node on synthetic telemetry, echoed like ``ros2 topic echo``.
+
+Starts ``hop_monitor_node`` as its own process with ``use_sim_time``; this
+process publishes ``/clock`` (running ``speedup`` times faster than the wall),
+the haul-cycle telemetry on ``/speed``, ``/grade``, ``/payload``, and prints
+what the node publishes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from typing import Callable
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64, String
+
+from .node import OUTPUT_QOS, VERDICT_QOS
+from .scenarios import generate
+
+__all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery"]
+
+
+def ensure_local_discovery() -> None:
+    """DDS discovery stays on this machine; pick a private domain unless one is set."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 70))
+
+
+def _time_msg(t_s: float) -> Time:
+    sec = math.floor(t_s)
+    return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+
+
+class TelemetryPublisher(Node):
+    """Publishes /clock and a scenario's speed (m/s), grade (%), payload (t) as Float64."""
+
+    def __init__(self, scenario: str = "haul_cycle", seed: int = 0, loops: int = 1, **kw) -> None:
+        super().__init__("hop_monitor_telemetry", **kw)
+        self.tel = generate(scenario, seed=seed, loops=loops)
+        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.pubs = {k: self.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
+        self.index = 0
+        self.t0 = 1000.0  # sim time at scenario start (non-zero: 0 means "unset" in ROS)
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.tel.t_s)
+
+    def advance_to(self, t_scenario: float) -> None:
+        """Publish the clock at ``t_scenario`` and every sample up to it."""
+        self.pub_clock.publish(Clock(clock=_time_msg(self.t0 + t_scenario)))
+        tel = self.tel
+        while self.index < len(tel.t_s) and tel.t_s[self.index] <= t_scenario:
+            i = self.index
+            for key, pub in self.pubs.items():
+                if tel.sent[key][i]:
+                    pub.publish(Float64(data=float(tel.meas[key][i])))
+            self.index += 1
+
+
+class _Echo(Node):
+    def __init__(self, on_margin: Callable, on_verdict: Callable, on_diag: Callable, **kw) -> None:
+        super().__init__("hop_monitor_demo_echo", **kw)
+        self.create_subscription(Float64, "/hop_monitor/margin", on_margin, OUTPUT_QOS)
+        self.create_subscription(String, "/hop_monitor/verdict", on_verdict, VERDICT_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", on_diag, OUTPUT_QOS)
+
+
+def run_demo(duration_s: float | None = None, forever: bool = False, speedup: float = 10.0,
+             echo_period_s: float = 5.0, out=sys.stdout) -> int:
+    """Run the demo; prints the echo stream and returns 0 on a clean run."""
+    ensure_local_discovery()
+    env = dict(os.environ)
+    node_proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true"],
+                                 env=env)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    state = {"sim_t": 0.0, "last_echo": -1e9, "verdicts": [], "margin": math.nan, "message": ""}
+
+    def on_margin(msg: Float64) -> None:
+        state["margin"] = msg.data
+        if state["sim_t"] - state["last_echo"] >= echo_period_s:
+            state["last_echo"] = state["sim_t"]
+            print(f"# /hop_monitor/margin  (t = {state['sim_t']:6.1f} s)   {state['message']}", file=out)
+            print(f"data: {msg.data}\n---", file=out, flush=True)
+
+    def on_verdict(msg: String) -> None:
+        state["verdicts"].append((round(state["sim_t"], 1), msg.data))
+        print(f"# /hop_monitor/verdict  (t = {state['sim_t']:6.1f} s)", file=out)
+        print(f"data: {msg.data}\n---", file=out, flush=True)
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "hop_monitor: power hop":
+                state["message"] = st.message[:110]
+
+    pub = TelemetryPublisher(context=ctx, loops=1000 if forever else 1)
+    echo = _Echo(on_margin, on_verdict, on_diag, context=ctx)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(pub)
+    executor.add_node(echo)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    try:
+        # wait until the node is up and subscribed (discovery on loopback)
+        deadline = time.monotonic() + 30
+        while pub.pubs["speed"].get_subscription_count() == 0 or echo.count_publishers("/hop_monitor/margin") == 0:
+            if time.monotonic() > deadline or node_proc.poll() is not None:
+                print("hop-monitor demo: error: hop_monitor_node did not come up", file=sys.stderr)
+                return 1
+            pub.advance_to(0.0)
+            executor.spin_once(timeout_sec=0.05)
+        end = duration_s if duration_s is not None else pub.tel.duration_s
+        if forever:
+            end = math.inf
+        print(f"# hop_monitor demo: scenario haul_cycle, {'until Ctrl-C' if forever else f'{end:.0f} s'} of "
+              f"telemetry at {speedup:g}x (ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, LOCALHOST discovery)",
+              file=out, flush=True)
+        wall0 = time.monotonic()
+        while not stop and not pub.done:
+            t = (time.monotonic() - wall0) * speedup
+            if t > end:
+                break
+            state["sim_t"] = t
+            pub.advance_to(t)
+            executor.spin_once(timeout_sec=0.005)
+        # let the last outputs arrive
+        settle = time.monotonic() + 0.5
+        while time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.05)
+        seq = " -> ".join(v for _, v in state["verdicts"])
+        print(f"# verdict sequence: {seq}", file=out, flush=True)
+        return 0
+    finally:
+        node_proc.send_signal(signal.SIGINT)
+        try:
+            node_proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            node_proc.kill()
+            node_proc.wait()
+        executor.shutdown()
+        pub.destroy_node()
+        echo.destroy_node()
+        rclpy.try_shutdown(context=ctx)
