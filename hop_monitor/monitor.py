@@ -394,13 +394,16 @@ class Monitor:
             took = m.passive_zeta - m.zeta
             desc = f"{m.label} mode {m.frequency_hz:.2f} Hz, zeta {m.zeta:.3f} (passive {m.passive_zeta:.3f}"
             desc += f", operating point took away {took:.3f})" if took > 0 else f", operating point added {-took:.3f})"
-            if m.passive_zeta <= s.zeta_sm:
-                cause = ("inherent: the truck's own tyre damping is below zeta_SM at any speed; "
-                         "check tyre damping in the config or raise it")
+            # What the operator can do decides the wording: if a lower speed clears the
+            # band, the warning is caused by how the truck is driven; if none does and the
+            # tyres alone are below zeta_SM, it is the truck's own light damping.
+            if math.isfinite(max_safe):
+                cause = f"driving-induced: slow to <= {max_safe * 3.6:.0f} km/h to clear it"
+            elif m.passive_zeta <= s.zeta_sm:
+                cause = ("inherent: the truck's own tyre damping is below zeta_SM and no speed from 8 km/h "
+                         "clears it; check tyre damping (config or tyres), not the driving")
             else:
-                cause = "driving-induced: traction coupling at this speed/grade/payload"
-                if math.isfinite(max_safe):
-                    cause += f"; slow to <= {max_safe * 3.6:.0f} km/h"
+                cause = "operating point: no speed from 8 km/h clears it at this grade and payload"
         if verdict == StabilityClass.UNSTABLE:
             now = f"power hop grows at {growth:.3f} 1/s" if raw == StabilityClass.UNSTABLE else \
                 f"held: was growing within the last {s.exit_cycles} cycles (margin now {margin:+.3f})"
