@@ -218,6 +218,12 @@ class Monitor:
         # from the reference study's lowest speed, 8 km/h (model.md §5), to the top speed
         self._scan = np.linspace(min(8.0 / 3.6, s.top_speed_mps), s.top_speed_mps, s.safe_speed_steps)
 
+    def clock_jumped_back(self, now_s: float) -> None:
+        """The clock went back (a looped bag, a restarted simulation): start afresh."""
+        self.reset()
+        self.clock_resets += 1
+        self._last_now = now_s
+
     def reset(self) -> None:
         """Forget filter state and hysteresis (a backward clock jump, a looped bag)."""
         for f in self.filters.values():
@@ -264,8 +270,7 @@ class Monitor:
         """One verdict cycle at clock time ``now_s``."""
         self.cycles += 1
         if self._last_now is not None and now_s < self._last_now - BACKWARD_JUMP_S:
-            self.reset()
-            self.clock_resets += 1
+            self.clock_jumped_back(now_s)
         self._last_now = now_s
         samples = {n: self.filters[n].sample(now_s) for n in INPUTS}
         inputs = tuple(self._input_status(n, now_s, samples[n]) for n in INPUTS)

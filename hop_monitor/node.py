@@ -20,6 +20,8 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
@@ -28,7 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .errors import ConfigError
-from .monitor import INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
+from .monitor import BACKWARD_JUMP_S, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
 from .operating_point import grade_percent_to_rad
 from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, load_params_file, validate_params, \
     validate_value
@@ -117,6 +119,10 @@ class HopMonitorNode(Node):
         self.last_result: CycleResult | None = None
         self._last_verdict: str | None = None
         self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
+        # a backward jump of the ROS clock (looped bag with /clock) resets filters and hysteresis now
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(seconds=-BACKWARD_JUMP_S), on_clock_change=True),
+            post_callback=self._on_clock_jump)
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
             f"{params['monitor.zeta_sm']:g}; inputs {self.resolve_topic_name('speed')}, "
@@ -154,6 +160,13 @@ class HopMonitorNode(Node):
             self.monitor.update_settings(**{k: getattr(settings, k) for k in settings.__dataclass_fields__})
             self.get_logger().info("parameters changed: " + ", ".join(f"{k}={v}" for k, v in updates.items()))
         return SetParametersResult(successful=True)
+
+    def _on_clock_jump(self, jump) -> None:
+        if jump.delta.nanoseconds < 0:
+            self.monitor.clock_jumped_back(self.now_s())
+            self.timer.reset()
+            self.get_logger().warning(f"clock jumped back {-jump.delta.nanoseconds * 1e-9:.2f} s: filters and "
+                                      "hysteresis reset")
 
     # ------------------------------------------------------------ cycle
     def _tick(self) -> None:

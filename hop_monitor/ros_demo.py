@@ -27,7 +27,7 @@ from std_msgs.msg import Float64, String
 from .node import OUTPUT_QOS, VERDICT_QOS
 from .scenarios import generate
 
-__all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery"]
+__all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery", "time_msg"]
 
 
 def ensure_local_discovery() -> None:
@@ -36,9 +36,10 @@ def ensure_local_discovery() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 70))
 
 
-def _time_msg(t_s: float) -> Time:
-    sec = math.floor(t_s)
-    return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+def time_msg(t_s: float) -> Time:
+    """Seconds -> builtin_interfaces/Time, rounding to whole nanoseconds (carry included)."""
+    sec, nsec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
 
 
 class TelemetryPublisher(Node):
@@ -58,7 +59,7 @@ class TelemetryPublisher(Node):
 
     def advance_to(self, t_scenario: float) -> None:
         """Publish the clock at ``t_scenario`` and every sample up to it."""
-        self.pub_clock.publish(Clock(clock=_time_msg(self.t0 + t_scenario)))
+        self.pub_clock.publish(Clock(clock=time_msg(self.t0 + t_scenario)))
         tel = self.tel
         while self.index < len(tel.t_s) and tel.t_s[self.index] <= t_scenario:
             i = self.index
