@@ -1,0 +1,184 @@
+"""Eigenvalue-free stability classification (model.md §4), compiled with numba.
+
+With K's third column zero, det(M s^2 + C s + K) = s p(s): p is a real quintic
+whose roots are the 5-state eigenvalues. Then
+
+* unstable            <=> p is not Hurwitz (some root has Re s >= 0);
+* some zeta <= zeta_SM <=> r is not Hurwitz, where q(w) = p(w e^{j phi}),
+  phi = asin(zeta_SM), and r(w) = q(w) conj(q)(w) is real of degree 10:
+  r_n = sum_{i+j=n} a_i a_j cos((i - j) phi).  (Rotating by +-phi sends a
+  root with zeta <= zeta_SM, and only such a root, into the closed right half.)
+
+Both tests are Routh arrays on the monic coefficients.
+Classes match ``stability.StabilityClass``: 0 stable, 1 potentially
+unstable, 2 unstable. Roots exactly on a boundary are measure-zero; near one
+the two routes may differ, and the cross-check reports how near.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["quintic", "classify_one", "classify_batch", "hurwitz", "rotated_product"]
+
+
+@njit(cache=True, inline="always")
+def quintic(m, I, C, K):
+    """Coefficients a0..a5 of p(s) = det(M s^2 + C s + K) / s; C, K flat row-major (9,)."""
+    C11, C12, C21, C22, C23, C31, C32, C33 = C[0], C[1], C[3], C[4], C[5], C[6], C[7], C[8]
+    K11, K12, K21, K22, K31, K32 = K[0], K[1], K[3], K[4], K[6], K[7]
+    # expand along the first row; the third column is s (0, C23, m s + C33)
+    x3 = I * m
+    x2 = I * C33 + C22 * m
+    x1 = C22 * C33 + K22 * m - C23 * C32
+    x0 = K22 * C33 - C23 * K32
+    y2 = C21 * m
+    y1 = C21 * C33 + K21 * m - C23 * C31
+    y0 = K21 * C33 - C23 * K31
+    a5 = m * x3
+    a4 = m * x2 + C11 * x3
+    a3 = m * x1 + C11 * x2 + K11 * x3 - C12 * y2
+    a2 = m * x0 + C11 * x1 + K11 * x2 - (C12 * y1 + K12 * y2)
+    a1 = C11 * x0 + K11 * x1 - (C12 * y0 + K12 * y1)
+    a0 = K11 * x0 - K12 * y0
+    return a0, a1, a2, a3, a4, a5
+
+
+@njit(cache=True)
+def hurwitz(c, n, work):
+    """True when the real polynomial sum_k c[k] s^k (degree n, c[n] > 0) has all roots in Re s < 0.
+
+    Routh array, two rows at a time; ``work`` is scratch of shape (2, n // 2 + 2).
+    """
+    for k in range(n + 1):
+        if not c[k] > 0.0:  # necessary condition (also catches NaN)
+            return False
+    top = work[0]
+    bot = work[1]
+    w = n // 2 + 1  # entries in the first row
+    for j in range(w + 1):
+        top[j] = c[n - 2 * j] if n - 2 * j >= 0 else 0.0
+        bot[j] = c[n - 1 - 2 * j] if n - 1 - 2 * j >= 0 else 0.0
+    # row k of the array has (n - k) // 2 + 1 entries; the first column must stay positive
+    for k in range(2, n + 1):
+        b0 = bot[0]
+        if not b0 > 0.0:
+            return False
+        ratio = top[0] / b0
+        width = (n - k) // 2 + 1
+        for j in range(width):
+            nxt = top[j + 1] - ratio * bot[j + 1]
+            top[j] = bot[j]
+            bot[j] = nxt
+        top[width] = bot[width]
+        bot[width] = 0.0
+    return bot[0] > 0.0
+
+
+@njit(cache=True, inline="always")
+def rotated_product(b, cos_k, out):
+    """r_n = sum_{i+j=n} b_i b_j cos((i-j) phi), n = 0..10; cos_k[d] = cos(d phi)."""
+    for n in range(11):
+        acc = 0.0
+        lo = max(0, n - 5)
+        hi = min(5, n)
+        for i in range(lo, hi + 1):
+            j = n - i
+            d = i - j if i >= j else j - i
+            acc += b[i] * b[j] * cos_k[d]
+        out[n] = acc
+
+
+def _routh_source(n: int, name: str) -> str:
+    """Straight-line Routh test for degree n on scalars c0..cn (c_n > 0 assumed): True iff Hurwitz.
+
+    Generated once at import; scalar code lets numba keep everything in registers.
+    """
+    lines = [f"def {name}({', '.join(f'c{k}' for k in range(n + 1))}):"]
+    lines.append("    if not (" + " and ".join(f"c{k} > 0.0" for k in range(n)) + "):\n        return False")
+    rows = [[f"c{n - 2 * j}" for j in range(n // 2 + 1)], [f"c{n - 1 - 2 * j}" for j in range((n - 1) // 2 + 1)]]
+    for k in range(2, n + 1):
+        top, bot = rows[-2], rows[-1]
+        lines.append(f"    if not {bot[0]} > 0.0:\n        return False")
+        lines.append(f"    q{k} = {top[0]} / {bot[0]}")
+        new = []
+        for j in range((n - k) // 2 + 1):
+            t = top[j + 1] if j + 1 < len(top) else "0.0"
+            b = bot[j + 1] if j + 1 < len(bot) else "0.0"
+            v = f"r{k}_{j}"
+            lines.append(f"    {v} = {t} - q{k} * {b}" if b != "0.0" else f"    {v} = {t}")
+            new.append(v)
+        rows.append(new)
+    lines.append(f"    return {rows[-1][0]} > 0.0")
+    return "\n".join(lines)
+
+
+def _product_source() -> str:
+    """r_n = sum_{i+j=n} b_i b_j cos(|i-j| phi) as explicit terms (pairs i<j counted twice)."""
+    lines = ["def _rotated(b0, b1, b2, b3, b4, b5, k1, k2, k3, k4, k5):"]
+    for n in range(11):
+        terms = []
+        for i in range(max(0, n - 5), n // 2 + 1):
+            j = n - i
+            if i == j:
+                terms.append(f"b{i} * b{i}")
+            else:
+                terms.append(f"2.0 * k{j - i} * b{i} * b{j}")
+        lines.append(f"    r{n} = " + " + ".join(terms))
+    lines.append("    return " + ", ".join(f"r{n}" for n in range(11)))
+    return "\n".join(lines)
+
+
+_ns: dict = {}
+exec(_routh_source(5, "_hurwitz5"), _ns)  # noqa: S102 - generated from the Routh recursion above
+exec(_routh_source(10, "_hurwitz10"), _ns)  # noqa: S102
+exec(_product_source(), _ns)  # noqa: S102
+_hurwitz5 = njit(cache=False, inline="always")(_ns["_hurwitz5"])
+_hurwitz10 = njit(cache=False, inline="always")(_ns["_hurwitz10"])
+_rotated = njit(cache=False, inline="always")(_ns["_rotated"])
+
+
+@njit(cache=True)
+def classify_one(m, I, C, K, cos_k, b, r, work):
+    """Class of one case (0 stable, 1 potentially unstable, 2 unstable); b, r, work: unused scratch."""
+    a0, a1, a2, a3, a4, a5 = quintic(m, I, C, K)
+    if not a0 > 0.0:  # a real root at or right of 0
+        return 2
+    # monic: the Routh test is scale-invariant, this only keeps the r_n magnitudes moderate
+    inv5 = 1.0 / a5
+    b0, b1, b2, b3, b4 = a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5
+    if not _hurwitz5(b0, b1, b2, b3, b4, 1.0):
+        return 2
+    r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(b0, b1, b2, b3, b4, 1.0, cos_k[1], cos_k[2],
+                                                           cos_k[3], cos_k[4], cos_k[5])
+    if _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10):
+        return 0
+    return 1
+
+
+def cos_table(zeta_sm: float) -> np.ndarray:
+    phi = math.asin(zeta_sm)
+    return np.cos(np.arange(6) * phi)
+
+
+@njit(cache=True)
+def _classify_batch(m, I, C, K, cos_k, out):
+    b = np.empty(6)
+    r = np.empty(11)
+    work = np.empty((2, 8))
+    for k in range(m.shape[0]):
+        out[k] = classify_one(m[k], I[k], C[k], K[k], cos_k, b, r, work)
+
+
+def classify_batch(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.ndarray, zeta_sm: float) -> np.ndarray:
+    """Fast class for a batch of (M, C, K) as the core's ``Matrices`` fields give them (any batch shape)."""
+    shape = damping.shape[:-2]
+    md = np.ascontiguousarray(mass_diag.reshape(-1, 3))
+    C = np.ascontiguousarray(damping.reshape(-1, 9))
+    K = np.ascontiguousarray(stiffness.reshape(-1, 9))
+    out = np.empty(md.shape[0], dtype=np.int8)
+    _classify_batch(md[:, 0].copy(), md[:, 1].copy(), C, K, cos_table(zeta_sm), out)
+    return out.reshape(shape)
