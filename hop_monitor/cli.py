@@ -192,6 +192,30 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--json", action="store_true", help="print JSON instead of a table")
     pt.set_defaults(func=_cmd_point)
 
+    sw = sub.add_parser("sweep", help="the sensitivity study: counts, criteria, frequency bands, plots",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description="Classify every case of a parameter grid (default: the reference study of "
+                                    "model.md §5, 2 x 33,203,125 cases) with the Routh-Hurwitz fast path; compute "
+                                    "eigenvalues only for unstable cases and a root-locus sample. Writes counts.json, "
+                                    "table.txt, unstable_cases.csv, histograms_*.png and root_locus.png to --out.",
+                        epilog="Examples:\n  hop-monitor sweep --out study\n"
+                               "  hop-monitor sweep --scenario full --grid my_grid.yaml --out fine --workers 2\n"
+                               "  hop-monitor sweep --out study --resume          # after Ctrl-C: finish the rest\n"
+                               "  hop-monitor sweep --cross-check 1000000        # fast path vs eigenvalues\n"
+                               "  hop-monitor sweep --scheduler tcp://10.0.0.5:8786 --out big   # Dask cluster")
+    sw.add_argument("--scenario", default="both", metavar="NAME",
+                    help="scenario of the grid to run: empty, full, or both (default; all scenarios)")
+    sw.add_argument("--grid", metavar="YAML", help="grid file (default: config/reference_grid.yaml)")
+    sw.add_argument("--config", metavar="YAML", help="truck params file (default: reference truck)")
+    sw.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (default: sweep_out)")
+    sw.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
+    sw.add_argument("--resume", action="store_true", help="reuse the chunk results already in DIR")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="run chunks on a Dask distributed scheduler")
+    sw.add_argument("--cross-check", type=int, metavar="N", default=None,
+                    help="instead of the study: compare fast path and eigenvalues on >= N grid cases")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(func=_cmd_sweep)
+
     dm = sub.add_parser("demo", help="live node on synthetic telemetry, margins echoed like ros2 topic echo",
                         description="Start hop_monitor_node on the default truck plus a synthetic telemetry "
                                     "publisher driving a haul cycle, and print the margin/verdict stream.")
@@ -202,6 +226,28 @@ def build_parser() -> argparse.ArgumentParser:
                     help="sim time (/clock) runs X times faster than wall time (default 10)")
     dm.set_defaults(func=_cmd_demo)
     return p
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep
+
+    grid = sweep.load_grid(args.grid)
+    truck, params = load_truck(args.config)
+    options = ModelOptions.from_params(params, zeta_sm=grid.zeta_sm)
+    if args.workers is not None and args.workers < 1:
+        raise HopMonitorError(f"--workers {args.workers} must be >= 1")
+    if args.cross_check is not None:
+        r = sweep.cross_check(grid, args.cross_check, truck=truck, options=options, progress=not args.no_progress)
+        print(json.dumps(r, indent=2))
+        return 0 if r["differ_far"] == 0 else 1
+    names = None if args.scenario == "both" else [args.scenario]
+    res = sweep.run_sweep(grid, args.out, truck=truck, options=options, scenarios=names, workers=args.workers,
+                          resume=args.resume, scheduler=args.scheduler, progress=not args.no_progress)
+    summ = sweep.write_report(res, args.out)
+    print(sweep.format_table(summ))
+    print(f"outputs in {args.out}/: counts.json table.txt unstable_cases.csv histograms_unstable.png "
+          "histograms_potentially_unstable.png root_locus.png")
+    return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

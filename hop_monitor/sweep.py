@@ -141,12 +141,14 @@ def load_grid(path: str | Path | None = None) -> Grid:
 # ---------------------------------------------------------------- the compiled loop
 @njit(cache=True)
 def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis, kr_axis, cf_axis, cr_axis,
-                   cos_k, counts, hist, tally, unstable, n_unstable):
+                   cos_k, counts, hist, tally, unstable, n_unstable, classes):
     """Classify every (op, I, k_f, k_r, c_f, c_r) case and tally as it goes.
 
     counts[class]; hist[axis, value, class] over the 8 in-chunk axes (rho, h, a, I, kf, kr, cf, cr);
-    tally[criterion (0 D, 1 H), criterion > 0, unstable]; unstable[:n] = local flat indices.
+    tally[criterion (0 D, 1 H), criterion > 0, unstable]; unstable[:n] = local flat indices;
+    classes[local flat index] = class, when ``classes`` is not empty (cross-checks).
     """
+    keep = classes.shape[0] > 0
     b = np.empty(6)
     r = np.empty(11)
     work = np.empty((2, 8))
@@ -157,6 +159,8 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
     for o in range(K0.shape[0]):
         ir, ih, ia = op_axes[0, o], op_axes[1, o], op_axes[2, o]
         if not feasible[o]:
+            if keep:
+                classes[o * n_inner:(o + 1) * n_inner] = 3
             counts[3] += n_inner
             hist[0, ir, 3] += n_inner
             hist[1, ih, 3] += n_inner
@@ -199,9 +203,13 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
                             un = 1 if c == 2 else 0
                             tally[0, dpos, un] += 1
                             tally[1, hpos, un] += 1
-                            if un:
-                                unstable[n_unstable[0]] = (((((o * nI + i) * nkf + p) * nkr + q) * ncf + u) * ncr + v)
-                                n_unstable[0] += 1
+                            if un or keep:
+                                local = ((((o * nI + i) * nkf + p) * nkr + q) * ncf + u) * ncr + v
+                                if keep:
+                                    classes[local] = c
+                                if un:
+                                    unstable[n_unstable[0]] = local
+                                    n_unstable[0] += 1
 
 
 def scenario_params(truck: TruckDescription, sc: Scenario, index: tuple[np.ndarray, ...] | None = None) -> tuple[
@@ -230,8 +238,10 @@ def _flat9(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.reshape(-1, 9))
 
 
-def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], options: ModelOptions) -> dict[str, Any]:
-    """Classify every case with grade index chunk[0] and speed index chunk[1]; small summary arrays."""
+def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], options: ModelOptions,
+                 keep_classes: bool = False) -> dict[str, Any]:
+    """Classify every case with grade index chunk[0] and speed index chunk[1]; small summary arrays
+    (plus every case's class in chunk order when ``keep_classes``)."""
     gi, vi = chunk
     ax = sc.axes
     shape = sc.shape
@@ -265,13 +275,14 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
     unstable = np.empty(n_chunk, dtype=np.int64)
     n_unstable = np.zeros(1, dtype=np.int64)
     op_axes = np.stack(np.unravel_index(np.arange(len(R)), shape[2:5])).astype(np.int64)
+    classes = np.empty(n_chunk if keep_classes else 0, dtype=np.int8)
     _classify_grid(clean(m0.stiffness), clean(mkf.stiffness), clean(mkr.stiffness), clean(m0.damping),
                    clean(mcf.damping), clean(mcr.damping), feasible, op_axes, float(base.mass_kg),
                    ax["iyy_kg_m2"], truck.tyres_front * ax["tyre_stiffness_front_n_per_m"],
                    truck.tyres_rear * ax["tyre_stiffness_rear_n_per_m"],
                    truck.tyres_front * ax["tyre_damping_front_n_s_per_m"],
                    truck.tyres_rear * ax["tyre_damping_rear_n_s_per_m"], cos_table(options.zeta_sm),
-                   counts, hist, tally, unstable, n_unstable)
+                   counts, hist, tally, unstable, n_unstable, classes)
     n_inner = int(np.prod(shape[5:]))
     fl = flags.reshape(shape[2:5])
     flag_counts = {f.name: int(np.count_nonzero(fl & f)) * n_inner
@@ -282,7 +293,8 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
                  for ci, crit in enumerate(("D", "H")) for sgn in (0, 1) for un in (0, 1)}
     base_index = np.ravel_multi_index((gi, vi) + (0,) * (len(AXES) - 2), shape)
     return {"chunk": chunk, "counts": counts, "flag_counts": flag_counts, "hist": hist_out, "tally": tally_out,
-            "unstable_index": base_index + np.sort(unstable[:n_unstable[0]]), "n_cases": n_chunk}
+            "unstable_index": base_index + np.sort(unstable[:n_unstable[0]]), "n_cases": n_chunk,
+            **({"classes": classes} if keep_classes else {})}
 
 
 # ---------------------------------------------------------------- running and saving
@@ -474,3 +486,158 @@ def _root_locus_sample(truck, sc: Scenario, options: ModelOptions, n: int) -> di
     rng = np.random.default_rng(12345)  # deterministic sample
     flat = np.unique(rng.integers(0, sc.n_cases, size=min(n, sc.n_cases)))
     return _eigen_details(truck, sc, flat, options)
+
+
+# ---------------------------------------------------------------- report
+def summary(res: SweepResult) -> dict[str, Any]:
+    """The publication's tables for every scenario, JSON-ready."""
+    out: dict[str, Any] = {"zeta_sm": res.options.zeta_sm, "choices": CHOICES, "grid": res.grid.source,
+                           "wall_s": round(res.wall_s, 3), "workers": res.workers,
+                           "chunks_recomputed": res.recomputed_chunks, "chunks_reused": res.reused_chunks,
+                           "scenarios": {}}
+    for name, sc in res.scenarios.items():
+        c, f, t = sc["counts"], sc["flags"], sc["tally"]
+        n_unst = int(c[2])
+        u = sc["unstable"]
+        grow = u["eig"].real > 0
+        osc = grow & (np.abs(u["eig"].imag) > 0)
+        freqs = np.abs(u["eig"].imag[osc]) / (2 * np.pi)
+        rates = u["eig"].real[grow]
+        eig_cls = np.bincount(u["class"], minlength=4)
+        out["scenarios"][name] = {
+            "table": {"possible cases": sc["n_cases"], "margin used": res.options.zeta_sm, "stable": int(c[0]),
+                      "power limit": f["POWER_LIMIT"], "traction limit": f["TRACTION_LIMIT"],
+                      "front wheel lift": f["FRONT_WHEEL_LIFT"], "rear wheel lift": f["REAR_WHEEL_LIFT"],
+                      "potentially unstable": int(c[1]), "unstable": n_unst, "infeasible (any)": int(c[3])},
+            "criteria_over_unstable": {
+                "unstable cases": n_unst,
+                "D <= 0 (undamped flutter predicted)": t["D_neg_unstable"],
+                "D > 0 (criterion misses it)": t["D_pos_unstable"],
+                "H_hat <= 0 (not proven stable)": t["H_neg_unstable"],
+                "H_hat > 0 (criterion wrongly says stable)": t["H_pos_unstable"],
+                "D agreement %": round(100 * t["D_neg_unstable"] / n_unst, 2) if n_unst else None,
+                "H_hat agreement %": round(100 * t["H_neg_unstable"] / n_unst, 2) if n_unst else None},
+            "criteria_over_feasible": {k: v for k, v in t.items()},
+            "unstable_modes": {
+                "frequency_hz": [float(freqs.min()), float(freqs.max())] if freqs.size else None,
+                "frequency_hz_median": float(np.median(freqs)) if freqs.size else None,
+                "growth_rate_per_s": [float(rates.min()), float(rates.max())] if rates.size else None,
+                "eigen_route_agrees_on_unstable": int(eig_cls[2]), "eigen_route_differs": int(n_unst - eig_cls[2])},
+        }
+    return out
+
+
+def format_table(summ: dict[str, Any]) -> str:
+    names = list(summ["scenarios"])
+    rows = list(next(iter(summ["scenarios"].values()))["table"])
+    w = max(len(r) for r in rows) + 2
+    lines = [f"{'':{w}}" + "".join(f"{n:>16}" for n in names)]
+    for r in rows:
+        cells = []
+        for n in names:
+            v = summ["scenarios"][n]["table"][r]
+            cells.append(f"{v:>16g}" if isinstance(v, float) else f"{v:>16,}")
+        lines.append(f"{r:{w}}" + "".join(cells))
+    lines.append("")
+    lines.append("Criteria over the unstable cases (agreement with the eigenvalue verdict)")
+    for key in ("D <= 0 (undamped flutter predicted)", "H_hat <= 0 (not proven stable)", "D agreement %",
+                "H_hat agreement %"):
+        lines.append(f"  {key:{w + 8}}" + "".join(f"{str(summ['scenarios'][n]['criteria_over_unstable'][key]):>16}"
+                                                  for n in names))
+    lines.append("")
+    lines.append("Unstable modes")
+    for n in names:
+        um = summ["scenarios"][n]["unstable_modes"]
+        if um["frequency_hz"]:
+            lines.append(f"  {n}: {um['frequency_hz'][0]:.2f}-{um['frequency_hz'][1]:.2f} Hz (median "
+                         f"{um['frequency_hz_median']:.2f}), growth {um['growth_rate_per_s'][0]:.4f}-"
+                         f"{um['growth_rate_per_s'][1]:.4f} 1/s")
+        else:
+            lines.append(f"  {n}: none")
+    lines.append("")
+    lines.append("Choices: " + "; ".join(f"{k}: {v}" for k, v in summ["choices"].items()))
+    lines.append(f"Wall time {summ['wall_s']:.2f} s on {summ['workers']} worker(s)")
+    return "\n".join(lines)
+
+
+def write_report(res: SweepResult, out_dir: str | Path) -> dict[str, Any]:
+    """counts.json, table.txt, unstable_cases.csv, histogram and root-locus PNGs in ``out_dir``."""
+    from . import plots
+
+    out = Path(out_dir)
+    summ = summary(res)
+    (out / "counts.json").write_text(json.dumps(summ, indent=2))
+    (out / "table.txt").write_text(format_table(summ) + "\n")
+    _write_unstable_csv(res, out / "unstable_cases.csv")
+    axes_values = {n: res.grid.scenarios[n].axes for n in res.scenarios}
+    plots.sweep_histograms(res.scenarios, axes_values, 2, "Unstable cases per parameter value",
+                           out / "histograms_unstable.png")
+    plots.sweep_histograms(res.scenarios, axes_values, 1, "Potentially unstable cases per parameter value",
+                           out / "histograms_potentially_unstable.png")
+    plots.root_locus(res.scenarios, res.options.zeta_sm, out / "root_locus.png")
+    return summ
+
+
+def _write_unstable_csv(res: SweepResult, path: Path) -> None:
+    cols = ["scenario", "case_index"] + [f"{a}" for a in AXES] + [
+        "class_eigen", "zeta_min", "frequency_hz", "growth_rate_per_s", "D", "H_hat"] + [
+        f"eig{k}_{p}" for k in range(1, 6) for p in ("re", "im")]
+    with path.open("w") as fh:
+        fh.write(",".join(cols) + "\n")
+        for name, sc in res.scenarios.items():
+            u = sc["unstable"]
+            axes = res.grid.scenarios[name].axes
+            for k in range(len(u["class"])):
+                idx = u["index"][k]
+                vals = [name, str(int(sc["unstable_index"][k]))]
+                vals += [repr(float(axes[a][idx[j]])) for j, a in enumerate(AXES)]
+                vals += [StabilityClass(int(u["class"][k])).name] + [repr(float(u[x][k])) for x in
+                                                                     ("zeta_min", "freq", "growth", "D", "H")]
+                vals += [repr(float(getattr(e, p))) for e in u["eig"][k] for p in ("real", "imag")]
+                fh.write(",".join(vals) + "\n")
+
+
+# ---------------------------------------------------------------- fast path vs eigenvalues
+def cross_check(grid: Grid, n_cases: int, *, truck: TruckDescription | None = None,
+                options: ModelOptions | None = None, tol: float = 1e-6, seed: int = 0,
+                progress: bool = False) -> dict[str, Any]:
+    """Classify whole chunks both ways (grid kernel vs the core's eigenvalues) until ``n_cases``.
+
+    A disagreement is "near a boundary" when the eigen route's largest growth rate
+    is within ``tol`` |s| of 0 (unstable vs not) or its zeta_min within ``tol`` of
+    zeta_SM (potentially unstable vs stable).
+    """
+    truck = truck or load_truck()[0]
+    options = options or ModelOptions(zeta_sm=grid.zeta_sm)
+    rng = np.random.default_rng(seed)
+    tasks = [(n, c) for n, sc in grid.scenarios.items() for c in sc.chunks()]
+    order = rng.permutation(len(tasks))
+    checked = agree = near = far = 0
+    far_examples = []
+    for k in order:
+        if checked >= n_cases:
+            break
+        name, chunk = tasks[k]
+        sc = grid.scenarios[name]
+        fast = chunk_result(truck, sc, chunk, options, keep_classes=True)["classes"]
+        flat = np.ravel_multi_index((chunk[0], chunk[1]) + (0,) * (len(AXES) - 2), sc.shape) + np.arange(fast.size)
+        idx = np.unravel_index(flat, sc.shape)
+        vp, V, beta = scenario_params(truck, sc, idx)
+        v = evaluate(vp, V, beta, 0.0, options)
+        slow = v.stability_class
+        diff = np.flatnonzero(fast != slow)
+        checked += fast.size
+        agree += fast.size - diff.size
+        if diff.size:
+            e = v.eigenvalues[diff]
+            mag = np.abs(e)
+            grow = np.nanmax(np.where(mag > 0, e.real / np.where(mag > 0, mag, 1), -np.inf), axis=-1)
+            zmin = v.zeta_min[diff]
+            is_near = (np.abs(grow) < tol) | (np.abs(zmin - options.zeta_sm) < tol)
+            near += int(is_near.sum())
+            far += int((~is_near).sum())
+            far_examples += [(name, int(flat[i]), int(fast[i]), int(slow[i])) for i in diff[~is_near][:5]]
+        if progress:
+            print(f"cross-check: {checked:,} cases, {checked - agree} differ", flush=True)
+    return {"cases": checked, "agree": agree, "differ_near_boundary": near, "differ_far": far,
+            "tolerance": tol, "far_examples": far_examples[:20]}
