@@ -51,7 +51,7 @@ hop_monitor:
       exit_cycles: 10
       hysteresis: 0.01
       top_speed_mps: 15.64
-      safe_speed_steps: 32
+      safe_speed_steps: 128
       uncertainty_fraction: 0.15
       uncertainty_levels: 3
     input:

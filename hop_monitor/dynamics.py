@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from .operating_point import OperatingPoint
 from .truck import VehicleParams
 
-__all__ = ["Matrices", "matrices", "state_matrix", "state_matrix_6", "eigenvalues"]
+__all__ = ["Matrices", "matrices", "tyre_matrices", "state_matrix", "state_matrix_6", "eigenvalues"]
 
 
 @dataclass(frozen=True)
@@ -31,13 +31,8 @@ class Matrices:
         return self.mass_diag[..., :, None] * np.eye(3)
 
 
-def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False,
-             traction_coupling: bool = True) -> Matrices:
-    """M, C, K at the operating point (model.md §3).
-
-    ``traction_coupling=False`` drops the slip (G) and traction (mu, e) terms,
-    leaving the passive tyre-only system used for "passive" damping ratios.
-    """
+def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False) -> Matrices:
+    """M, C, K at the operating point (model.md §3)."""
     shape = op.shape
     f64 = lambda x: np.broadcast_to(np.asarray(x, dtype=np.float64), shape)  # noqa: E731
     m, I, a, b, h = (f64(x) for x in (vp.mass_kg, vp.iyy_kg_m2, vp.a_m, vp.b_m, vp.h_m))
@@ -47,14 +42,9 @@ def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False,
     k_f, k_r = f64(vp.k_front_n_per_m), f64(vp.k_rear_n_per_m)
     c_f, c_r = f64(vp.c_front_n_s_per_m), f64(vp.c_rear_n_s_per_m)
     N_f, N_r, V = op.load_front_n, op.load_rear_n, op.speed_mps
-    if traction_coupling:
-        mu, omega = op.mu, op.wheel_speed_rad_s
-        G = op.traction_slope * N_r / (r_r * omega)  # G = lambda_r N_r / (r_r omega_r0)
-        Q = h_r + V / omega  # Q = h_r + V / omega_r0
-    else:
-        mu = rho  # mu - rho = 0: no drive-force coupling
-        G = np.zeros(shape)
-        Q = np.zeros(shape)
+    mu, omega = op.mu, op.wheel_speed_rad_s
+    G = op.traction_slope * N_r / (r_r * omega)  # G = lambda_r N_r / (r_r omega_r0)
+    Q = h_r + V / omega  # Q = h_r + V / omega_r0
     e = mu * h - rho * h_r  # e = mu h - rho h_r
 
     C = np.empty(shape + (3, 3))
@@ -79,6 +69,17 @@ def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False,
         K[..., 1, 0] += mu * N_r
         K[..., 1, 1] += -rho * a * N_f + rho * b * N_r
     return Matrices(mass_diag=np.stack([m, I, m], axis=-1), damping=C, stiffness=K)
+
+
+def tyre_matrices(vp: VehicleParams) -> Matrices:
+    """The passive truck: tyre springs and dampers only (model.md §3 with rho, mu, axle loads and
+    the slip coupling G all zero). Depends on the truck and payload alone."""
+    shape = np.broadcast_shapes(*(np.shape(getattr(vp, f)) for f in ("mass_kg", "iyy_kg_m2", "a_m", "h_m")))
+    zero, one = np.zeros(shape), np.ones(shape)
+    op = OperatingPoint(speed_mps=one, grade_rad=zero, accel_mps2=zero, force_rear_n=zero, load_front_n=zero,
+                        load_rear_n=zero, mu=zero, wheel_numeric=zero, slip=zero, traction_slope=zero,
+                        wheel_speed_rad_s=one, power_w=zero, flags=np.zeros(shape, np.uint8))
+    return matrices(vp.replace(rho=0.0), op)
 
 
 def state_matrix(mx: Matrices) -> NDArray[np.float64]:

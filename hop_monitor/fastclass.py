@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["quintic", "classify_one", "classify_batch", "hurwitz", "rotated_product"]
+__all__ = ["quintic", "classify_one", "classify_batch", "worst_zeta", "hurwitz", "rotated_product"]
 
 
 @njit(cache=True, inline="always")
@@ -182,3 +182,53 @@ def classify_batch(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.nda
     out = np.empty(md.shape[0], dtype=np.int8)
     _classify_batch(md[:, 0].copy(), md[:, 1].copy(), C, K, cos_table(zeta_sm), out)
     return out.reshape(shape)
+
+
+@njit(cache=True)
+def _worst_zeta(m, I, C, K, iters, unstable):
+    n = m.shape[0]
+    B = np.empty((n, 6))
+    n_ok = 0
+    for k in range(n):
+        a0, a1, a2, a3, a4, a5 = quintic(m[k], I[k], C[k], K[k])
+        inv5 = 1.0 / a5
+        B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], B[k, 5] = a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5, 1.0
+        if not (a0 > 0.0 and _hurwitz5(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0)):
+            unstable[k] = True
+        else:
+            n_ok += 1
+    if n_ok == 0:
+        return np.nan
+    # invariant: no stable member has zeta_min <= lo; some member has zeta_min <= hi (1 at worst)
+    lo, hi = 0.0, 1.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        phi = math.asin(mid)
+        k1, k2, k3, k4, k5 = math.cos(phi), math.cos(2 * phi), math.cos(3 * phi), math.cos(4 * phi), math.cos(5 * phi)
+        hit = False
+        for k in range(n):
+            if unstable[k]:
+                continue
+            r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0,
+                                                                   k1, k2, k3, k4, k5)
+            if not _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10):
+                hit = True
+                break
+        if hit:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def worst_zeta(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.ndarray,
+               iters: int = 34) -> tuple[float, np.ndarray]:
+    """Least zeta_min over a batch of non-growing cases, by bisection on the rotated Hurwitz test
+    ("some mode has zeta <= z" is monotone in z), to 2**-iters; and the mask of growing (unstable)
+    cases, which the test cannot rank (the caller takes their eigenvalues). NaN: all are growing."""
+    md = np.ascontiguousarray(mass_diag.reshape(-1, 3))
+    C = np.ascontiguousarray(damping.reshape(-1, 9))
+    K = np.ascontiguousarray(stiffness.reshape(-1, 9))
+    unstable = np.zeros(md.shape[0], dtype=np.bool_)
+    z = _worst_zeta(md[:, 0].copy(), md[:, 1].copy(), C, K, iters, unstable)
+    return float(z), unstable

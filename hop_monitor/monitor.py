@@ -14,10 +14,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .dynamics import matrices, state_matrix
+from .dynamics import state_matrix, tyre_matrices
 from .estimator import GRADE, PAYLOAD, REJECT_REASONS, SPEED, InputFilter
 from .operating_point import MIN_SPEED_MPS, Feasibility
-from .stability import DiagnosticLevel, ModelOptions, StabilityClass, classify, damping_ratio, evaluate
+from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
 from .truck import TruckDescription, VehicleParams
 
 __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
@@ -46,7 +46,7 @@ class MonitorSettings:
     exit_cycles: int = 10
     hysteresis: float = 0.01
     top_speed_mps: float = 15.64
-    safe_speed_steps: int = 32
+    safe_speed_steps: int = 128
     uncertainty_fraction: float = 0.15
     uncertainty_levels: int = 3
 
@@ -124,7 +124,7 @@ class Mode:
     omega_rad_s: float
     zeta: float
     frequency_hz: float
-    passive_zeta: float  # same truck and payload, tyre terms only, no traction coupling
+    passive_zeta: float  # same truck and payload, tyre springs/dampers only (dynamics.tyre_matrices)
     label: str  # "bounce" or "pitch", from the eigenvector
 
     def as_row(self) -> list[float]:
@@ -196,6 +196,7 @@ class Monitor:
         self.cycles = 0
         self._last_now: float | None = None
         self.standstill = False
+        self._passive_cache: tuple[float, list] | None = None
         self._build_uncertainty()
 
     # ------------------------------------------------------------ settings
@@ -298,43 +299,35 @@ class Monitor:
             return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.ERROR,
                                f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})", inputs, samples)
 
-    def _robust_margin(self, vp: VehicleParams, speed: float, grade: float, accel: float) -> float:
-        """Worst margin over the uncertainty set at the current operating point, one batched call."""
-        unc = self._unc
-        vpu = vp.replace(k_front_n_per_m=vp.k_front_n_per_m * unc[:, 0], k_rear_n_per_m=vp.k_rear_n_per_m * unc[:, 1],
-                         c_front_n_s_per_m=vp.c_front_n_s_per_m * unc[:, 2],
-                         c_rear_n_s_per_m=vp.c_rear_n_s_per_m * unc[:, 2],
-                         iyy_kg_m2=vp.iyy_kg_m2 * unc[:, 3], h_m=vp.h_m * unc[:, 4])
-        margins = evaluate(vpu, speed, grade, accel, self.settings.model_options).margin
-        finite = np.isfinite(margins)
-        return float(np.min(margins[finite])) if finite.any() else math.nan
+    def _batch(self, vp: VehicleParams, speed: float, accel: float) -> tuple[VehicleParams, np.ndarray, np.ndarray]:
+        """One batch per cycle (the numpy overhead is paid once): [the case] + [steady speed scan for
+        max_safe_speed] + [the uncertainty set at the case's speed and acceleration]. The set multiplies
+        front tyre stiffness, rear tyre stiffness, tyre damping (both axles), I_yy and CG height."""
+        unc, n_scan = self._unc, len(self._scan)
+        lead = np.ones(1 + n_scan)
+        col = lambda k: np.concatenate([lead, unc[:, k]])  # noqa: E731
+        c_mult = col(2)
+        vpb = vp.replace(k_front_n_per_m=vp.k_front_n_per_m * col(0), k_rear_n_per_m=vp.k_rear_n_per_m * col(1),
+                         c_front_n_s_per_m=vp.c_front_n_s_per_m * c_mult, c_rear_n_s_per_m=vp.c_rear_n_s_per_m * c_mult,
+                         iyy_kg_m2=vp.iyy_kg_m2 * col(3), h_m=vp.h_m * col(4))
+        speeds = np.concatenate([[speed], self._scan, np.full(len(unc), speed)])
+        accels = np.concatenate([[accel], np.zeros(n_scan), np.full(len(unc), accel)])
+        return vpb, speeds, accels
 
-    def _max_safe_speed(self, scan_margin: np.ndarray) -> float:
-        """Highest speed such that every speed from 8 km/h up to it is clear (margin > 0).
-
-        The scan is coarse; the crossing is placed by linear interpolation of the
-        margin between the last clear and the first warning speed. NaN: even the
-        lowest speed is in the warning band.
-        """
-        clear = scan_margin > 0  # NaN (infeasible) is not clear
+    def _max_safe_speed(self, clear: np.ndarray) -> float:
+        """Highest scanned speed such that every scanned speed from 8 km/h up to it is clear
+        (margin > 0). NaN: even the lowest speed is in the warning band."""
         if not clear[0]:
             return math.nan
-        if clear.all():
-            return float(self._scan[-1])
-        k = int(np.argmin(clear))  # first speed in the band
-        m0, m1 = scan_margin[k - 1], scan_margin[k]
-        v0, v1 = self._scan[k - 1], self._scan[k]
-        if not np.isfinite(m1):
-            return float(v0)
-        return float(v0 + (v1 - v0) * m0 / (m0 - m1))
+        return float(self._scan[-1] if clear.all() else self._scan[int(np.argmin(clear)) - 1])
 
     def _evaluate(self, now, speed, accel, grade, payload, inputs, samples) -> CycleResult:
         s = self.settings
         vp = self.truck.at_payload(payload)
-        # one batched call: [the case, then the steady speed scan for max_safe_speed]
-        speeds = np.concatenate([[speed], self._scan])
-        accels = np.concatenate([[accel], np.zeros(len(self._scan))])
-        v = evaluate(vp, speeds, grade, accels, s.model_options)
+        vpb, speeds, accels = self._batch(vp, speed, accel)
+        n_scan = len(self._scan)
+        batch = prepare(vpb, speeds, grade, accels, s.model_options)  # one pass of the core for all rows
+        v = finish(batch.take(slice(0, 1)))  # the case itself: eigenvalues, exact margin
         raw = StabilityClass(int(v.stability_class[0]))
         flags = Feasibility(int(v.flags[0]))
         op = v.op
@@ -358,9 +351,10 @@ class Monitor:
                                inputs, samples, opv)
         margin = float(v.margin[0])
         verdict = self.hysteresis.step(raw, margin)
-        max_safe = self._max_safe_speed(v.margin[1:])
-        robust_margin = self._robust_margin(vp, speed, grade, accel)
-        modes = self._modes(vp, v)
+        # margin > 0 is exactly class STABLE, so the scan needs no eigenvalues
+        max_safe = self._max_safe_speed(batch.take(slice(1, 1 + n_scan)).fast_class() == StabilityClass.STABLE)
+        robust_margin = batch.take(slice(1 + n_scan, None)).worst_margin()
+        modes = self._modes(vp, v, payload)
         level, message = self._message(verdict, raw, margin, modes, float(v.growth_rate_per_s[0]), max_safe, flags,
                                        float(op.power_w[0]))
         values = {"margin": _fmt(margin), "robust_margin": _fmt(robust_margin), "zeta_min": _fmt(float(v.zeta_min[0])),
@@ -372,16 +366,13 @@ class Monitor:
         return CycleResult(now, verdict, raw, margin, robust_margin, float(v.zeta_min[0]), float(v.frequency_hz[0]),
                            float(v.growth_rate_per_s[0]), max_safe, modes, level, message, values, inputs)
 
-    def _modes(self, vp: VehicleParams, v) -> tuple[Mode, ...]:
+    def _modes(self, vp: VehicleParams, v, payload_kg: float) -> tuple[Mode, ...]:
         """Label the case's oscillatory modes and attach their passive damping ratios."""
         half_l = 0.5 * self.truck.wheelbase_m
         A = state_matrix(type(v.mx)(v.mx.mass_diag[0], v.mx.damping[0], v.mx.stiffness[0]))
         w, vec = np.linalg.eig(A)
         active = label_modes(w, vec, half_l)
-        op0 = type(v.op)(**{f.name: np.asarray(getattr(v.op, f.name))[0] for f in fields(v.op)})
-        passive_mx = matrices(vp, op0, full_pitch=self.settings.full_pitch, traction_coupling=False)
-        pw, pvec = np.linalg.eig(state_matrix(passive_mx))
-        passive = label_modes(pw, pvec, half_l)
+        passive = self._passive_modes(vp, payload_kg)
         out = []
         for s, label in active:
             same = [p for p, lab in passive if lab == label] or [p for p, _ in passive]
@@ -389,6 +380,15 @@ class Monitor:
             out.append(Mode(s.real, s.imag, float(damping_ratio(s)), s.imag / (2 * math.pi),
                             float(damping_ratio(p)), label))
         return tuple(sorted(out, key=lambda m: m.zeta))
+
+    def _passive_modes(self, vp: VehicleParams, payload_kg: float) -> list[tuple[complex, str]]:
+        """Tyre-only modes of the truck at this payload, cached (they change only with the load)."""
+        key = round(payload_kg, -1)  # 10 kg
+        cached = self._passive_cache
+        if cached is None or cached[0] != key:
+            pw, pvec = np.linalg.eig(state_matrix(tyre_matrices(vp)))
+            cached = self._passive_cache = (key, label_modes(pw, pvec, 0.5 * self.truck.wheelbase_m))
+        return cached[1]
 
     def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w) -> tuple[DiagnosticLevel, str]:
         s = self.settings

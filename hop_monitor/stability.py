@@ -8,7 +8,8 @@ eigenvalues -> verdict, for any batch shape.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 import numpy as np
@@ -18,8 +19,8 @@ from .dynamics import Matrices, eigenvalues, matrices, state_matrix
 from .operating_point import Feasibility, OperatingPoint, operating_point
 from .truck import VehicleParams
 
-__all__ = ["StabilityClass", "DiagnosticLevel", "ModelOptions", "Verdict", "damping_ratio",
-           "undamped_criteria", "classify", "evaluate", "ZERO_ROOT_TOL"]
+__all__ = ["StabilityClass", "DiagnosticLevel", "ModelOptions", "Verdict", "Prepared", "damping_ratio",
+           "undamped_criteria", "classify", "prepare", "finish", "evaluate", "ZERO_ROOT_TOL"]
 
 # |s| below this (1/s) is the rigid-body zero root, never a mode.
 ZERO_ROOT_TOL = 1e-9
@@ -147,9 +148,54 @@ def classify(eig: NDArray[np.complex128], zeta_sm: float) -> dict[str, NDArray[A
             "eigenvalues": eig_sorted}
 
 
-def evaluate(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, accel_mps2: ArrayLike = 0.0,
-             options: ModelOptions = ModelOptions()) -> Verdict:
-    """Operating point -> M, C, K -> eigenvalues -> verdict, broadcast over any batch."""
+@dataclass(frozen=True)
+class Prepared:
+    """The front half of ``evaluate``: operating point, matrices, state matrices, feasibility."""
+
+    op: OperatingPoint
+    mx: Matrices
+    A: NDArray[np.float64]
+    D: NDArray[np.float64]
+    H_hat: NDArray[np.float64]
+    flags: NDArray[np.uint8]
+    feasible: NDArray[np.bool_]
+    options: ModelOptions
+
+    def take(self, index: Any) -> "Prepared":
+        """The cases at ``index`` of a 1-D batch (a slice or an index array)."""
+        op = type(self.op)(**{f.name: np.asarray(getattr(self.op, f.name))[index] for f in fields(self.op)})
+        mx = Matrices(self.mx.mass_diag[index], self.mx.damping[index], self.mx.stiffness[index])
+        return Prepared(op, mx, self.A[index], self.D[index], self.H_hat[index], self.flags[index],
+                        self.feasible[index], self.options)
+
+    def fast_class(self) -> NDArray[np.int8]:
+        """Class by the eigenvalue-free Routh-Hurwitz route (``fastclass``); INFEASIBLE where not feasible."""
+        from .fastclass import classify_batch
+
+        out = np.full(self.feasible.shape, StabilityClass.INFEASIBLE, dtype=np.int8)
+        f = self.feasible
+        if np.any(f):
+            out[f] = classify_batch(self.mx.mass_diag[f], self.mx.damping[f], self.mx.stiffness[f],
+                                    self.options.zeta_sm)
+        return out
+
+    def worst_margin(self) -> float:
+        """Least margin over the feasible cases: bisection on the Hurwitz test for the non-growing
+        ones, eigenvalues for the growing ones (whose margins are below any non-growing one)."""
+        from .fastclass import worst_zeta
+
+        f = np.flatnonzero(self.feasible)
+        if f.size == 0:
+            return math.nan
+        z, growing = worst_zeta(self.mx.mass_diag[f], self.mx.damping[f], self.mx.stiffness[f])
+        if growing.any():
+            return float(np.nanmin(finish(self.take(f[growing])).margin))
+        return z - self.options.zeta_sm
+
+
+def prepare(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, accel_mps2: ArrayLike = 0.0,
+            options: ModelOptions = ModelOptions()) -> Prepared:
+    """Operating point -> M, C, K -> 5-state matrices and feasibility, broadcast over any batch."""
     with np.errstate(all="ignore"):  # garbage-in rows are flagged INVALID below, not warned
         op = operating_point(vp, speed_mps, grade_rad, accel_mps2,
                              power_includes_slip=options.power_includes_slip)
@@ -161,11 +207,23 @@ def evaluate(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, acce
     flags |= np.where(finite_A | (flags != 0), 0, Feasibility.INVALID_INPUT).astype(np.uint8)
     blocking = np.uint8(~Feasibility.POWER_LIMIT & 0xFF) if not options.power_limit_infeasible else np.uint8(0xFF)
     feasible = ((flags & blocking) == 0) & finite_A
-    eig = eigenvalues(A, feasible)
-    q = classify(eig, options.zeta_sm)
+    return Prepared(op, mx, A, D, H_hat, flags, feasible, options)
+
+
+def finish(p: Prepared) -> Verdict:
+    """Eigenvalues and the verdict for every feasible case of ``p``."""
+    eig = eigenvalues(p.A, p.feasible)
+    q = classify(eig, p.options.zeta_sm)
+    feasible = p.feasible
     cls = np.where(feasible, q["class"], StabilityClass.INFEASIBLE).astype(np.int8)
     nan_out = lambda x: np.where(feasible, x, np.nan)  # noqa: E731
-    return Verdict(stability_class=cls, flags=flags, eigenvalues=q["eigenvalues"],
+    return Verdict(stability_class=cls, flags=p.flags, eigenvalues=q["eigenvalues"],
                    zeta_min=q["zeta_min"], margin=q["margin"], frequency_hz=q["frequency_hz"],
-                   growth_rate_per_s=q["growth_rate_per_s"], D=nan_out(D), H_hat=nan_out(H_hat),
-                   op=op, mx=mx, zeta_sm=options.zeta_sm)
+                   growth_rate_per_s=q["growth_rate_per_s"], D=nan_out(p.D), H_hat=nan_out(p.H_hat),
+                   op=p.op, mx=p.mx, zeta_sm=p.options.zeta_sm)
+
+
+def evaluate(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, accel_mps2: ArrayLike = 0.0,
+             options: ModelOptions = ModelOptions()) -> Verdict:
+    """Operating point -> M, C, K -> eigenvalues -> verdict, broadcast over any batch."""
+    return finish(prepare(vp, speed_mps, grade_rad, accel_mps2, options))

@@ -72,8 +72,15 @@ def test_robust_margin_is_worst_case_of_the_243_set():
                           c_front_n_s_per_m=vp.c_front_n_s_per_m * f[2], c_rear_n_s_per_m=vp.c_rear_n_s_per_m * f[2],
                           iyy_kg_m2=vp.iyy_kg_m2 * f[3], h_m=vp.h_m * f[4])
         worst = min(worst, float(evaluate(case, 11.1, grade_percent_to_rad(-10.0), 0.0, m.settings.model_options).margin))
-    assert r.robust_margin == pytest.approx(worst, rel=1e-9)
+    # worst zeta by bisection on the Hurwitz test (2^-34) vs one-by-one eigenvalues
+    assert r.robust_margin == pytest.approx(worst, abs=1e-9)
     assert r.robust_margin < r.margin
+
+
+def test_robust_margin_with_growing_members_uses_their_eigenvalues():
+    m = make(UNSTABLE_TRUCK)
+    r = drive(m, 1.0, 15.6, -16.0, 227.0)[-1]
+    assert r.raw_class == SC.UNSTABLE and r.robust_margin <= r.margin < -0.05
 
 
 def test_max_safe_speed_marks_the_band_edge():
@@ -85,11 +92,11 @@ def test_max_safe_speed_marks_the_band_edge():
     clear = v.margin > 0
     assert clear[0] and not clear.all(), "test point must straddle the band"
     edge = speeds[np.argmin(clear) - 1]
-    assert r.max_safe_speed_mps == pytest.approx(edge, abs=0.15)
+    assert r.max_safe_speed_mps == pytest.approx(edge, abs=0.11)  # 128-speed scan: 0.106 m/s steps
     # and the advisory is really clear just below it, in the band just above it
-    below, above = evaluate(m.truck.at_payload(227e3), [r.max_safe_speed_mps - 0.1, r.max_safe_speed_mps + 0.1],
-                            grade_percent_to_rad(16.0), 0.0, opts).margin
-    assert below > 0 >= above
+    at, above = evaluate(m.truck.at_payload(227e3), [r.max_safe_speed_mps, r.max_safe_speed_mps + 0.11],
+                         grade_percent_to_rad(16.0), 0.0, opts).margin
+    assert at > 0 >= above
 
 
 def test_loaded_reference_truck_warns_as_inherent_and_driving_warns_differently():

@@ -175,3 +175,19 @@ def test_infeasible_cases_get_nan_margin_and_no_class(truck):
     advisory = evaluate(truck.at_payload(227e3), 15.0, grade_percent_to_rad(16.0),
                         options=ModelOptions(power_limit_infeasible=False))
     assert advisory.stability_class != StabilityClass.INFEASIBLE and np.isfinite(advisory.margin)
+
+
+def test_prepared_fast_routes_agree_with_eigenvalues(truck):
+    from hop_monitor.stability import finish, prepare
+    rng = np.random.default_rng(8)
+    n = 2000
+    vp = truck.at_payload(rng.uniform(0, 227e3, n)).replace(
+        k_front_n_per_m=2 * rng.uniform(1e6, 6e6, n), c_rear_n_s_per_m=4 * rng.uniform(5e3, 30e3, n))
+    p = prepare(vp, rng.uniform(2, 15.6, n), np.arctan(rng.uniform(-0.16, 0.16, n)), 0.0,
+                ModelOptions(power_limit_infeasible=False))
+    v = finish(p)
+    assert_array_equal(p.fast_class(), v.stability_class)
+    # margin > 0 is exactly class STABLE
+    assert_array_equal(v.margin > 0, v.stability_class == StabilityClass.STABLE)
+    for sl in (slice(0, 243), slice(500, 520), slice(1000, 1001)):
+        assert p.take(sl).worst_margin() == pytest.approx(np.nanmin(v.margin[sl]), abs=1e-9)
