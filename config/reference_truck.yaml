@@ -47,6 +47,7 @@ hop_monitor:
       use_acceleration: true
       rate_hz: 20.0
       input_timeout_s: 1.0
+      diagnostics_period_s: 1.0
       enter_cycles: 3
       exit_cycles: 10
       hysteresis: 0.01

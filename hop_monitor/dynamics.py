@@ -34,7 +34,7 @@ class Matrices:
 def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False) -> Matrices:
     """M, C, K at the operating point (model.md §3)."""
     shape = op.shape
-    f64 = lambda x: np.broadcast_to(np.asarray(x, dtype=np.float64), shape)  # noqa: E731
+    f64 = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731  (assignments below broadcast)
     m, I, a, b, h = (f64(x) for x in (vp.mass_kg, vp.iyy_kg_m2, vp.a_m, vp.b_m, vp.h_m))
     rho = f64(vp.rho)
     r_r = f64(vp.r_rear_m)
@@ -68,7 +68,9 @@ def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False)
     if full_pitch:  # optional full pitch equation (model.md §3)
         K[..., 1, 0] += mu * N_r
         K[..., 1, 1] += -rho * a * N_f + rho * b * N_r
-    return Matrices(mass_diag=np.stack([m, I, m], axis=-1), damping=C, stiffness=K)
+    mass_diag = np.empty(shape + (3,))
+    mass_diag[..., 0], mass_diag[..., 1], mass_diag[..., 2] = m, I, m
+    return Matrices(mass_diag=mass_diag, damping=C, stiffness=K)
 
 
 def tyre_matrices(vp: VehicleParams) -> Matrices:

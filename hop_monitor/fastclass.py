@@ -222,7 +222,7 @@ def _worst_zeta(m, I, C, K, iters, unstable):
 
 
 def worst_zeta(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.ndarray,
-               iters: int = 34) -> tuple[float, np.ndarray]:
+               iters: int = 28) -> tuple[float, np.ndarray]:
     """Least zeta_min over a batch of non-growing cases, by bisection on the rotated Hurwitz test
     ("some mode has zeta <= z" is monotone in z), to 2**-iters; and the mask of growing (unstable)
     cases, which the test cannot rank (the caller takes their eigenvalues). NaN: all are growing."""

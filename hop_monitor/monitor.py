@@ -42,6 +42,7 @@ class MonitorSettings:
     power_includes_slip: bool = True
     use_acceleration: bool = True
     input_timeout_s: float = 1.0
+    diagnostics_period_s: float = 1.0
     enter_cycles: int = 3
     exit_cycles: int = 10
     hysteresis: float = 0.01
@@ -382,11 +383,12 @@ class Monitor:
         return tuple(sorted(out, key=lambda m: m.zeta))
 
     def _passive_modes(self, vp: VehicleParams, payload_kg: float) -> list[tuple[complex, str]]:
-        """Tyre-only modes of the truck at this payload, cached (they change only with the load)."""
-        key = round(payload_kg, -1)  # 10 kg
+        """Tyre-only modes of the truck at this payload, to the nearest tonne (well inside the payload
+        sensor's noise), cached: they change only with the load."""
+        key = float(round(payload_kg / 1000.0))
         cached = self._passive_cache
         if cached is None or cached[0] != key:
-            pw, pvec = np.linalg.eig(state_matrix(tyre_matrices(vp)))
+            pw, pvec = np.linalg.eig(state_matrix(tyre_matrices(self.truck.at_payload(key * 1000.0))))
             cached = self._passive_cache = (key, label_modes(pw, pvec, 0.5 * self.truck.wheelbase_m))
         return cached[1]
 
@@ -425,7 +427,8 @@ class Monitor:
 
     def _common_values(self, inputs) -> dict[str, str]:
         vals = {f"{s.name}_age_s": s.values["age_s"] for s in inputs}
-        vals.update({f"rejected.{k}": str(c) for k, c in self.rejected_counts().items()})
+        # totals here; per-reason counts are in each input's own status
+        vals.update({f"{n}_rejected": str(sum(f.rejected.values())) for n, f in self.filters.items()})
         vals.update({"clock_resets": str(self.clock_resets), "eigen_failures": str(self.eigen_failures),
                      "warning_active": str(self.hysteresis.active).lower()})
         return vals

@@ -8,6 +8,7 @@ All physics is in the core; this module converts units and messages only.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import sys
@@ -30,7 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .errors import ConfigError
-from .monitor import BACKWARD_JUMP_S, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
+from .monitor import BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
 from .operating_point import grade_percent_to_rad
 from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, load_params_file, validate_params, \
     validate_value
@@ -118,6 +119,8 @@ class HopMonitorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
         self.last_result: CycleResult | None = None
         self._last_verdict: str | None = None
+        self._last_diag: tuple[float, int, str] | None = None  # (time, level, verdict) last published
+        self._input_status_names = {n: f"hop_monitor: input {self.resolve_topic_name(n)}" for n in INPUTS}
         self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
         # a backward jump of the ROS clock (looped bag with /clock) resets filters and hysteresis now
         self._jump_handle = self.get_clock().create_jump_callback(
@@ -183,15 +186,19 @@ class HopMonitorNode(Node):
             self._last_verdict = r.verdict.name
         rows = [x for m in r.modes for x in m.as_row()]
         self.pub_modes.publish(Float64MultiArray(data=rows, layout=_modes_layout(len(r.modes))))
-        self.pub_diag.publish(self._diagnostics(r))
+        # /diagnostics: every diagnostics_period_s, and at once when the level or verdict changes
+        last = self._last_diag
+        if (last is None or r.time_s - last[0] >= self.monitor.settings.diagnostics_period_s
+                or r.time_s < last[0] or int(r.level) != last[1] or r.verdict.name != last[2]):
+            self.pub_diag.publish(self._diagnostics(r))
+            self._last_diag = (r.time_s, int(r.level), r.verdict.name)
 
     def _diagnostics(self, r: CycleResult) -> DiagnosticArray:
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         status = [_status(STATUS_NAME, r.level, r.message, self.truck.id, r.values)]
         for s in r.inputs:
-            status.append(_status(f"hop_monitor: input {self.resolve_topic_name(s.name)}", s.level, s.message,
-                                  self.truck.id, s.values))
+            status.append(_status(self._input_status_names[s.name], s.level, s.message, self.truck.id, s.values))
         msg.status = status
         return msg
 
@@ -240,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     node = None
     try:
         node = HopMonitorNode()
+        gc.freeze()  # start-up objects live forever: keep them out of the collector's full passes
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin_until_signal(node, executor, lambda: bool(stopping))

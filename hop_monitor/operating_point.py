@@ -124,7 +124,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
              | invalid * np.uint8(Feasibility.INVALID_INPUT)
              | slow * np.uint8(Feasibility.BELOW_MIN_SPEED)).astype(np.uint8)
     nan = np.nan
-    bc = lambda x: np.broadcast_to(x, shape)  # noqa: E731
+    bc = lambda x: x if np.shape(x) == shape else np.broadcast_to(x, shape)  # noqa: E731
     return OperatingPoint(
         speed_mps=V, grade_rad=beta, accel_mps2=ax,
         force_rear_n=bc(F_r), load_front_n=bc(N_f), load_rear_n=bc(N_r),

@@ -122,6 +122,8 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
     _f("monitor.rate_hz", "verdict cycle rate", "Hz", 0.1, 1000.0, default=20.0),
     _f("monitor.input_timeout_s", "an input older than this is stale", "s", 0.0, 60.0,
        lo_open=True, default=1.0, read_only=False),
+    _f("monitor.diagnostics_period_s", "/diagnostics period; a level or verdict change is published at once",
+       "s", 0.0, 60.0, default=1.0, read_only=False),
     ParamSpec("monitor.enter_cycles", int, "consecutive cycles in the warning band before WARN",
               "cycles", 1, 1000, default=3, read_only=False),
     ParamSpec("monitor.exit_cycles", int, "consecutive clear cycles before a WARN clears",

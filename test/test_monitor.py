@@ -72,8 +72,8 @@ def test_robust_margin_is_worst_case_of_the_243_set():
                           c_front_n_s_per_m=vp.c_front_n_s_per_m * f[2], c_rear_n_s_per_m=vp.c_rear_n_s_per_m * f[2],
                           iyy_kg_m2=vp.iyy_kg_m2 * f[3], h_m=vp.h_m * f[4])
         worst = min(worst, float(evaluate(case, 11.1, grade_percent_to_rad(-10.0), 0.0, m.settings.model_options).margin))
-    # worst zeta by bisection on the Hurwitz test (2^-34) vs one-by-one eigenvalues
-    assert r.robust_margin == pytest.approx(worst, abs=1e-9)
+    # worst zeta by bisection on the Hurwitz test (to 2^-28) vs one-by-one eigenvalues
+    assert r.robust_margin == pytest.approx(worst, abs=1e-8)
     assert r.robust_margin < r.margin
 
 
@@ -175,7 +175,9 @@ def test_bad_inputs_rejected_counted_and_margin_unaffected():
     assert r.margin == pytest.approx(clean.margin, abs=1e-12)
     counts = m.rejected_counts()
     assert counts["payload.non_finite"] == 2 and counts["payload.out_of_range"] == 1
-    assert r.values["rejected.payload.non_finite"] == "2"
+    assert r.values["payload_rejected"] == "3"
+    payload_status = next(s for s in r.inputs if s.name == "payload")
+    assert payload_status.values["rejected_non_finite"] == "2" and payload_status.values["rejected_out_of_range"] == "1"
 
 
 def test_future_stamp_rejected():

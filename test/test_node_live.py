@@ -57,7 +57,7 @@ def test_outputs_match_the_core(overrides, speed, grade, payload, verdict, level
         assert float(vals["margin"]) == pytest.approx(float(v.margin), rel=1e-3)
         assert float(vals["frequency_hz"]) == pytest.approx(float(v.frequency_hz), rel=1e-3)
         for key in ("zeta_min", "growth_rate_per_s", "D", "H_hat", "load_front_n", "mu", "slip", "power_w",
-                    "speed_age_s", "rejected.payload.non_finite"):
+                    "speed_age_s", "payload_rejected"):
             assert key in vals
         modes = h.out["modes"][-1]
         assert modes.layout.dim[1].size == 6 and len(modes.data) == 6 * modes.layout.dim[0].size
@@ -117,8 +117,11 @@ def test_bad_payload_rejected_counted_margin_unaffected(harness):
     v = core_margin({}, 11.0, -5.0, 100.0)
     assert h.out["margin"][-1].data == pytest.approx(float(v.margin), rel=1e-9)
     assert all(math.isfinite(m.data) for m in h.out["margin"][5:])  # first cycles: inputs not all in yet
-    vals = kv(h.status())
-    assert vals["rejected.payload.non_finite"] == "2" and vals["rejected.payload.out_of_range"] == "1"
+    h.run(1.1, 11.0, -5.0, 100.0)  # past the 1 s diagnostics period
+    h.settle()
+    assert int(kv(h.status())["payload_rejected"]) >= 3  # (+ duplicates: same value, same receipt stamp)
+    vals = kv(h.status("hop_monitor: input /payload"))
+    assert vals["rejected_non_finite"] == "2" and vals["rejected_out_of_range"] == "1"
 
 
 def test_late_subscriber_gets_latched_verdict(harness):

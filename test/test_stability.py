@@ -190,4 +190,4 @@ def test_prepared_fast_routes_agree_with_eigenvalues(truck):
     # margin > 0 is exactly class STABLE
     assert_array_equal(v.margin > 0, v.stability_class == StabilityClass.STABLE)
     for sl in (slice(0, 243), slice(500, 520), slice(1000, 1001)):
-        assert p.take(sl).worst_margin() == pytest.approx(np.nanmin(v.margin[sl]), abs=1e-9)
+        assert p.take(sl).worst_margin() == pytest.approx(np.nanmin(v.margin[sl]), abs=1e-8)
