@@ -216,6 +216,66 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
 
+    sy = sub.add_parser("synth", help="write a synthetic telemetry bag (MCAP or sqlite3) for a named scenario",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description="Write /speed (m/s), /grade (%%), /payload (t) as std_msgs/Float64 into a rosbag2 "
+                                    "bag (metadata v9, message definitions embedded), reproducibly from --seed.\n\n"
+                                    "Scenarios:\n" + "\n".join(f"  {k:22s} {v}" for k, v in _scenarios().items()),
+                        epilog="Example: hop-monitor synth haul_cycle --out bags/haul_cycle --storage sqlite3")
+    sy.add_argument("scenario", choices=list(_scenarios()), metavar="SCENARIO", help="one of: " + ", ".join(_scenarios()))
+    sy.add_argument("--out", required=True, metavar="BAG", help="bag directory to create")
+    sy.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--rate-hz", type=_finite, default=10.0, help="sample rate of every input (default 10)")
+    sy.add_argument("--duration", type=_finite, default=None, metavar="S", help="seconds (default: one scenario)")
+    sy.add_argument("--overwrite", action="store_true")
+    sy.add_argument("--compress", action="store_true", help="zstd file compression (smaller; ros2 bag reads it)")
+    sy.set_defaults(func=_cmd_synth)
+
+    rp = sub.add_parser("replay", help="run the monitor over a bag: timeline, summary, report PNG, results bag",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description="Feed a rosbag2 bag (sqlite3 or MCAP) through the node's own core in message-time "
+                                    "order, a cycle every 1/monitor.rate_hz of bag time, and write timeline.csv, "
+                                    "summary.json, report.png and results_bag/ (inputs + every output topic).",
+                        epilog="Examples:\n  hop-monitor replay bags/haul_cycle --out replay_haul\n"
+                               "  hop-monitor replay truck7.mcap_dir --speed-topic /can/speed --set input.grade_unit=degrees")
+    rp.add_argument("bag", metavar="BAG", help="rosbag2 bag directory")
+    rp.add_argument("--out", default=None, metavar="DIR", help="output directory (default: replay_<bag name>)")
+    rp.add_argument("--config", metavar="YAML", help="truck/monitor params file (default: reference truck)")
+    rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    for k in ("speed", "grade", "payload"):
+        rp.add_argument(f"--{k}-topic", default=f"/{k}", metavar="TOPIC", help=f"{k} topic (default /{k})")
+    rp.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="results bag storage")
+    rp.add_argument("--no-bag", action="store_true", help="skip the results bag")
+    rp.add_argument("--no-plot", action="store_true", help="skip report.png")
+    rp.add_argument("--no-progress", action="store_true")
+    rp.set_defaults(func=_cmd_replay)
+
+    pl = sub.add_parser("play", help="publish a bag live with /clock (like ros2 bag play --clock)",
+                        description="Publish a bag's messages at their recorded pace (x --rate) with /clock from the "
+                                    "bag timestamps, so hop_monitor_node with use_sim_time:=true can be fed from a bag.",
+                        epilog="Example: hop-monitor play bags/haul_cycle --rate 10")
+    pl.add_argument("bag", metavar="BAG")
+    pl.add_argument("--rate", type=_finite, default=1.0, help="playback speed factor (default 1)")
+    pl.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    pl.add_argument("--no-clock", action="store_true", help="do not publish /clock")
+    pl.add_argument("--loop", action="store_true", help="start again at the end (the node resets on the jump)")
+    pl.set_defaults(func=_cmd_play)
+
+    rc = sub.add_parser("record", help="record hop_monitor topics into a bag, or record the live demo",
+                        description="Record inputs and outputs (raw CDR) with rosbags. With --scenario, runs "
+                                    "hop_monitor_node on the synthetic publisher (sim time) and records one run.",
+                        epilog="Examples:\n  hop-monitor record --out live --duration 60\n"
+                               "  hop-monitor record --out bags/live_haul_cycle --scenario haul_cycle")
+    rc.add_argument("--out", required=True, metavar="BAG")
+    rc.add_argument("--duration", type=_finite, default=60.0, metavar="S", help="wall seconds (without --scenario)")
+    rc.add_argument("--scenario", choices=list(_scenarios()), default=None)
+    rc.add_argument("--speedup", type=_finite, default=5.0, help="sim-time speed with --scenario (default 5)")
+    rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    rc.add_argument("--overwrite", action="store_true")
+    rc.add_argument("--compress", action="store_true", help="zstd file compression")
+    rc.set_defaults(func=_cmd_record)
+
     dm = sub.add_parser("demo", help="live node on synthetic telemetry, margins echoed like ros2 topic echo",
                         description="Start hop_monitor_node on the default truck plus a synthetic telemetry "
                                     "publisher driving a haul cycle, and print the margin/verdict stream.")
@@ -247,6 +307,75 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep.format_table(summ))
     print(f"outputs in {args.out}/: counts.json table.txt unstable_cases.csv histograms_unstable.png "
           "histograms_potentially_unstable.png root_locus.png")
+    return 0
+
+
+def _scenarios() -> dict[str, str]:
+    from .scenarios import describe
+    return describe()
+
+
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from .bags import write_synth
+    info = write_synth(args.out, args.scenario, seed=args.seed, storage=args.storage, rate_hz=args.rate_hz,
+                       duration_s=args.duration, overwrite=args.overwrite, compress=args.compress)
+    print(f"wrote {args.out} ({args.storage}): {info['description']}; {info['duration_s']:.0f} s at "
+          f"{info['rate_hz']:g} Hz, seed {info['seed']}"
+          + (f"; meant for truck overrides {info['truck_overrides']}" if info["truck_overrides"] else ""))
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import time
+    from .bags import replay, write_replay_outputs
+    overrides = dict(parse_override(o) for o in args.set)
+    out = args.out or f"replay_{Path(args.bag).name}"
+    bar = None
+
+    def progress(done: int, total: int) -> None:  # the bar appears once the bag has been read
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+            bar = tqdm(total=total, unit="cycle", desc="replay", unit_scale=True)
+        bar.n = done
+        bar.refresh()
+    t0 = time.perf_counter()
+    res = replay(args.bag, config=args.config, overrides=overrides,
+                 topics={"speed": args.speed_topic, "grade": args.grade_topic, "payload": args.payload_topic},
+                 progress=None if args.no_progress else progress)
+    wall = time.perf_counter() - t0
+    if bar:
+        bar.close()
+    summ = write_replay_outputs(res, out, results_bag=not args.no_bag, storage=args.storage, plot=not args.no_plot)
+    print(f"{summ['duration_s']:.1f} s of bag in {wall:.2f} s ({summ['duration_s'] / wall:.0f}x real time), "
+          f"{summ['cycles']} cycles")
+    print("time in verdict: " + ", ".join(f"{k} {v:.1f} s" for k, v in summ["time_s"].items()))
+    if summ["worst_margin"]:
+        w = summ["worst_margin"]
+        print(f"worst margin {w['margin']:+.4f} at t = {w['t_s']:.1f} s ({w['verdict']})")
+    print(f"warning episodes: {summ['warnings_raised']}; verdicts: {' -> '.join(summ['verdict_sequence'])}")
+    print(f"outputs in {out}/: timeline.csv summary.json" + ("" if args.no_plot else " report.png")
+          + ("" if args.no_bag else " results_bag/"))
+    return 0
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from .ros_tools import play
+    return play(args.bag, rate=args.rate, topics=args.topics, clock=not args.no_clock, loop=args.loop)
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from .ros_tools import record, record_live_demo
+    if args.scenario:
+        from .scenarios import SCENARIOS
+        info = record_live_demo(args.out, scenario=args.scenario, speedup=args.speedup, storage=args.storage,
+                                overrides=dict(SCENARIOS[args.scenario].overrides), overwrite=args.overwrite,
+                                compress=args.compress)
+        print(f"recorded {info['messages']} messages of the live node into {args.out}")
+    else:
+        n = record(args.out, duration_s=args.duration, storage=args.storage, overwrite=args.overwrite,
+                   compress=args.compress)
+        print(f"recorded {n} messages into {args.out}")
     return 0
 
 

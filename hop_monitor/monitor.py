@@ -16,12 +16,13 @@ import numpy as np
 
 from .dynamics import state_matrix, tyre_matrices
 from .estimator import GRADE, PAYLOAD, REJECT_REASONS, SPEED, InputFilter
-from .operating_point import MIN_SPEED_MPS, Feasibility
+from .operating_point import MIN_SPEED_MPS, Feasibility, grade_percent_to_rad
 from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
 from .truck import TruckDescription, VehicleParams
 
 __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
-           "MODE_FIELDS", "STATUS_NAME"]
+           "MODE_FIELDS", "STATUS_NAME", "DiagnosticsThrottle", "diagnostic_statuses", "grade_to_rad",
+           "payload_to_kg"]
 
 INPUTS = ("speed", "grade", "payload")
 STATUS_NAME = "hop_monitor: power hop"
@@ -159,6 +160,44 @@ class CycleResult:
     message: str
     values: dict[str, str]
     inputs: tuple[InputStatus, ...] = field(default=())
+
+
+def grade_to_rad(value: float, unit: str) -> float:
+    """A grade reading in ``unit`` (percent: beta = atan(G/100), degrees, radians) to radians."""
+    if unit == "percent":
+        return float(grade_percent_to_rad(value))
+    return math.radians(value) if unit == "degrees" else float(value)
+
+
+def payload_to_kg(value: float, unit: str) -> float:
+    """A payload reading in ``unit`` (tonnes or kg) to kg."""
+    return value * 1000.0 if unit == "tonnes" else float(value)
+
+
+class DiagnosticsThrottle:
+    """When to publish /diagnostics: every ``period_s`` of clock time, and at once when the level or
+    the verdict changes (or the clock goes back). Shared by the node and the offline replay."""
+
+    def __init__(self) -> None:
+        self._last: tuple[float, int, str] | None = None
+
+    def due(self, r: "CycleResult", period_s: float) -> bool:
+        last = self._last
+        if (last is None or r.time_s - last[0] >= period_s or r.time_s < last[0]
+                or int(r.level) != last[1] or r.verdict.name != last[2]):
+            self._last = (r.time_s, int(r.level), r.verdict.name)
+            return True
+        return False
+
+
+def diagnostic_statuses(r: "CycleResult", hardware_id: str,
+                        input_names: Mapping[str, str]) -> list[tuple[str, DiagnosticLevel, str, str, dict[str, str]]]:
+    """(name, level, message, hardware_id, key-values) of every status a cycle publishes."""
+    out = [(STATUS_NAME, r.level, r.message, hardware_id, r.values)]
+    for s in r.inputs:
+        out.append((f"hop_monitor: input {input_names.get(s.name, s.name)}", s.level, s.message, hardware_id,
+                    s.values))
+    return out
 
 
 def _fmt(x: float, spec: str = ".4g") -> str:

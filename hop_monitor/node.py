@@ -31,29 +31,19 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .errors import ConfigError
-from .monitor import BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, Monitor, MonitorSettings
-from .operating_point import grade_percent_to_rad
+from .monitor import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, DiagnosticsThrottle, Monitor,
+                      MonitorSettings, diagnostic_statuses, grade_to_rad, payload_to_kg)
 from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, load_params_file, validate_params, \
     validate_value
 from .stability import DiagnosticLevel
 from .truck import TruckDescription
 
-__all__ = ["HopMonitorNode", "main", "OUTPUT_QOS", "VERDICT_QOS", "grade_to_rad", "payload_to_kg"]
+__all__ = ["HopMonitorNode", "main", "OUTPUT_QOS", "VERDICT_QOS"]
 
 OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Settings that may change while the node runs (the rest are read-only).
 LIVE = {p.name for p in ALL_PARAMS if not p.read_only}
-
-
-def grade_to_rad(value: float, unit: str) -> float:
-    if unit == "percent":
-        return float(grade_percent_to_rad(value))
-    return math.radians(value) if unit == "degrees" else float(value)
-
-
-def payload_to_kg(value: float, unit: str) -> float:
-    return value * 1000.0 if unit == "tonnes" else float(value)
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -119,8 +109,8 @@ class HopMonitorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
         self.last_result: CycleResult | None = None
         self._last_verdict: str | None = None
-        self._last_diag: tuple[float, int, str] | None = None  # (time, level, verdict) last published
-        self._input_status_names = {n: f"hop_monitor: input {self.resolve_topic_name(n)}" for n in INPUTS}
+        self._diag_throttle = DiagnosticsThrottle()
+        self._input_topics = {n: self.resolve_topic_name(n) for n in INPUTS}
         self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
         # a backward jump of the ROS clock (looped bag with /clock) resets filters and hysteresis now
         self._jump_handle = self.get_clock().create_jump_callback(
@@ -186,20 +176,13 @@ class HopMonitorNode(Node):
             self._last_verdict = r.verdict.name
         rows = [x for m in r.modes for x in m.as_row()]
         self.pub_modes.publish(Float64MultiArray(data=rows, layout=_modes_layout(len(r.modes))))
-        # /diagnostics: every diagnostics_period_s, and at once when the level or verdict changes
-        last = self._last_diag
-        if (last is None or r.time_s - last[0] >= self.monitor.settings.diagnostics_period_s
-                or r.time_s < last[0] or int(r.level) != last[1] or r.verdict.name != last[2]):
+        if self._diag_throttle.due(r, self.monitor.settings.diagnostics_period_s):
             self.pub_diag.publish(self._diagnostics(r))
-            self._last_diag = (r.time_s, int(r.level), r.verdict.name)
 
     def _diagnostics(self, r: CycleResult) -> DiagnosticArray:
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        status = [_status(STATUS_NAME, r.level, r.message, self.truck.id, r.values)]
-        for s in r.inputs:
-            status.append(_status(self._input_status_names[s.name], s.level, s.message, self.truck.id, s.values))
-        msg.status = status
+        msg.status = [_status(*st) for st in diagnostic_statuses(r, self.truck.id, self._input_topics)]
         return msg
 
     def publish_final_stale(self, why: str = "node shutting down") -> None:

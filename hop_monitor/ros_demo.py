@@ -45,9 +45,10 @@ def time_msg(t_s: float) -> Time:
 class TelemetryPublisher(Node):
     """Publishes /clock and a scenario's speed (m/s), grade (%), payload (t) as Float64."""
 
-    def __init__(self, scenario: str = "haul_cycle", seed: int = 0, loops: int = 1, **kw) -> None:
+    def __init__(self, scenario: str = "haul_cycle", seed: int = 0, loops: int = 1, rate_hz: float = 20.0,
+                 **kw) -> None:
         super().__init__("hop_monitor_telemetry", **kw)
-        self.tel = generate(scenario, seed=seed, loops=loops)
+        self.tel = generate(scenario, seed=seed, loops=loops, rate_hz=rate_hz)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pubs = {k: self.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
         self.index = 0

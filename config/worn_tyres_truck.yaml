@@ -1,0 +1,51 @@
+# Worn-tyre variant of the reference truck, for the "unstable" scenario and bags/synth/unstable:
+# tyre damping at the study's minimum (5 kN s/m per tyre), front tyres at the maximum stiffness
+# (6,000 kN/m), rear at 4,750 kN/m, loaded I_yy 3.5e6 kg m^2 and loaded CG height 5.0615 m
+# (all inside the model.md §5 ranges). Loaded on a 16 % descent at 56 km/h it power-hops.
+hop_monitor:
+  ros__parameters:
+    truck:
+      id: "worn-tyres-250t"
+      mass_empty_kg: 153000.0
+      mass_full_kg: 380000.0
+      iyy_empty_kg_m2: 1750000.0
+      iyy_full_kg_m2: 3500000.0
+      a_empty_m: 3.068
+      a_full_m: 3.835
+      h_empty_m: 3.3745
+      h_full_m: 5.0615
+      wheelbase_m: 5.9
+      rolling_radius_front_m: 1.687
+      rolling_radius_rear_m: 1.687
+      tyres_front: 2
+      tyres_rear: 4
+      tyre_stiffness_front_n_per_m: 6000000.0
+      tyre_stiffness_rear_n_per_m: 4750000.0
+      tyre_damping_front_n_s_per_m: 5000.0
+      tyre_damping_rear_n_s_per_m: 5000.0
+      tyre_width_m: 1.117
+      tyre_diameter_m: 3.562
+      rolling_resistance: 0.03
+      power_max_w: 1864000.0
+      retarding_power_max_w: 0.0
+      efficiency: 1.0
+      rubber_constant_n_per_m2: 400000.0
+    monitor:
+      zeta_sm: 0.05
+      full_pitch_equation: false
+      power_check_includes_slip: true
+      use_acceleration: true
+      rate_hz: 20.0
+      input_timeout_s: 1.0
+      diagnostics_period_s: 1.0
+      enter_cycles: 3
+      exit_cycles: 10
+      hysteresis: 0.01
+      top_speed_mps: 15.64
+      safe_speed_steps: 128
+      uncertainty_fraction: 0.15
+      uncertainty_levels: 3
+    input:
+      speed_type: "float64"
+      grade_unit: "percent"
+      payload_unit: "tonnes"

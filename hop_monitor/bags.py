@@ -1,0 +1,382 @@
+"""rosbag2 bags with rosbags (no ROS imports): synthetic telemetry, offline replay, results bags.
+
+``replay`` feeds a bag through the very ``Monitor`` the node runs, in message-time order,
+ticking at ``monitor.rate_hz`` of message time, so offline and live verdicts agree.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+from .errors import BagError, ConfigError
+from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
+                      diagnostic_statuses, grade_to_rad, payload_to_kg)
+from .scenarios import SCENARIOS, generate
+from .stability import StabilityClass
+from .truck import TruckDescription, load_truck
+
+__all__ = ["TYPESTORE", "INPUT_MSGTYPES", "OUTPUT_TOPICS", "write_synth", "read_inputs", "replay", "ReplayResult",
+           "write_replay_outputs", "open_writer", "sensor_qos", "reliable_qos", "latched_qos", "BAG_EPOCH_NS"]
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+INPUT_MSGTYPES = {"float64": "std_msgs/msg/Float64", "odometry": "nav_msgs/msg/Odometry",
+                  "twist_stamped": "geometry_msgs/msg/TwistStamped"}
+BAG_EPOCH_NS = 1_767_225_600 * 10**9  # synthetic bags start at 2026-01-01T00:00:00Z
+_T0 = QosTime(0, 0)
+_INF = QosTime(2147483647, 4294967295)
+
+
+def _qos(reliability: QosReliability, durability: QosDurability, depth: int) -> Qos:
+    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, _INF, _INF, QosLiveliness.AUTOMATIC, _INF, False)
+
+
+def sensor_qos() -> Qos:
+    return _qos(QosReliability.BEST_EFFORT, QosDurability.VOLATILE, 5)
+
+
+def reliable_qos() -> Qos:
+    return _qos(QosReliability.RELIABLE, QosDurability.VOLATILE, 10)
+
+
+def latched_qos() -> Qos:
+    return _qos(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, 1)
+
+
+# output topic -> (msgtype, qos factory)
+OUTPUT_TOPICS = {
+    "/hop_monitor/margin": ("std_msgs/msg/Float64", reliable_qos),
+    "/hop_monitor/robust_margin": ("std_msgs/msg/Float64", reliable_qos),
+    "/hop_monitor/max_safe_speed": ("std_msgs/msg/Float64", reliable_qos),
+    "/hop_monitor/verdict": ("std_msgs/msg/String", latched_qos),
+    "/hop_monitor/modes": ("std_msgs/msg/Float64MultiArray", reliable_qos),
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", reliable_qos),
+}
+
+
+def _storage(fmt: str) -> StoragePlugin:
+    try:
+        return {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[fmt]
+    except KeyError:
+        raise ConfigError(f"storage '{fmt}' is not one of mcap, sqlite3") from None
+
+
+def open_writer(path: Path, storage: str, compress: bool = False) -> Writer:
+    """A rosbag2 (metadata v9) writer; ``compress``: zstd file compression (ros2 bag reads it too)."""
+    w = Writer(path, version=9, storage_plugin=_storage(storage))
+    if compress:
+        w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    return w
+
+
+def _prepare_out(path: Path, overwrite: bool) -> None:
+    if path.exists():
+        if not overwrite:
+            raise BagError(f"{path}: already exists (use --overwrite)")
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+
+
+# ---------------------------------------------------------------- serialization helpers
+T = TYPESTORE.types
+Float64, String = T["std_msgs/msg/Float64"], T["std_msgs/msg/String"]
+
+
+def _f64(x: float) -> bytes:
+    return TYPESTORE.serialize_cdr(Float64(data=float(x)), "std_msgs/msg/Float64")
+
+
+def _time(t_ns: int):
+    return T["builtin_interfaces/msg/Time"](sec=int(t_ns // 10**9), nanosec=int(t_ns % 10**9))
+
+
+# ---------------------------------------------------------------- synth
+def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str = "mcap", rate_hz: float = 10.0,
+                duration_s: float | None = None, loops: int = 1, overwrite: bool = False,
+                compress: bool = False) -> dict[str, Any]:
+    """Write scenario telemetry: /speed (m/s), /grade (%), /payload (t), std_msgs/Float64, at ``rate_hz``."""
+    path = Path(path)
+    _prepare_out(path, overwrite)
+    tel = generate(scenario, rate_hz=rate_hz, seed=seed, duration_s=duration_s, loops=loops)
+    with open_writer(path, storage, compress) as w:
+        conns = {k: w.add_connection(f"/{k}", "std_msgs/msg/Float64", typestore=TYPESTORE,
+                                     offered_qos_profiles=[sensor_qos()]) for k in ("speed", "grade", "payload")}
+        for i, t in enumerate(tel.t_s):
+            stamp = BAG_EPOCH_NS + int(round(t * 1e9))
+            for k, conn in conns.items():
+                if tel.sent[k][i]:
+                    w.write(conn, stamp, _f64(tel.meas[k][i]))
+    return {"scenario": scenario, "description": SCENARIOS[scenario].description, "seed": seed,
+            "storage": storage, "rate_hz": rate_hz, "duration_s": tel.duration_s,
+            "truck_overrides": tel.overrides}
+
+
+# ---------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class InputMessage:
+    name: str  # speed / grade / payload
+    receive_ns: int  # bag timestamp: when the recorder (or the node) got it
+    stamp_s: float | None  # header stamp of stamped types, else None
+    value_si: float  # m/s, rad, kg
+    topic: str = ""
+    msgtype: str = ""
+    raw: bytes = b""  # the CDR bytes as recorded
+
+
+def _open(path: Path) -> Reader:
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:  # rosbags raises several types for broken bags
+        raise BagError(f"{path}: cannot open bag ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+    return reader
+
+
+def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str, str] | None = None
+                ) -> tuple[list[InputMessage], dict[str, Any]]:
+    """All input messages of a bag in bag-time order, converted to SI; raises BagError naming the problem."""
+    path = Path(path)
+    topics = {**{k: f"/{k}" for k in INPUTS}, **(topics or {})}
+    want = {"speed": INPUT_MSGTYPES[params["input.speed_type"]], "grade": "std_msgs/msg/Float64",
+            "payload": "std_msgs/msg/Float64"}
+    grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
+    reader = _open(path)
+    try:
+        if reader.message_count == 0:
+            raise BagError(f"{path}: bag is empty (no messages)")
+        by_topic = {c.topic: c for c in reader.connections}
+        conns = {}
+        for name, topic in topics.items():
+            conn = by_topic.get(topic)
+            if conn is None:
+                raise BagError(f"{path}: missing topic {topic} ({name} input); bag has "
+                               f"{', '.join(sorted(by_topic)) or 'no topics'}")
+            if conn.msgtype != want[name]:
+                raise BagError(f"{path}: topic {topic} has type {conn.msgtype}, expected {want[name]} "
+                               f"(see input.speed_type)" if name == "speed" else
+                               f"{path}: topic {topic} has type {conn.msgtype}, expected {want[name]}")
+            conns[conn.id] = (name, conn)
+        out: list[InputMessage] = []
+        try:
+            for conn, t_ns, raw in reader.messages(connections=[c for _, c in conns.values()]):
+                name = conns[conn.id][0]
+                msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+                stamp = None
+                if conn.msgtype == "std_msgs/msg/Float64":
+                    value = msg.data
+                elif conn.msgtype == "nav_msgs/msg/Odometry":
+                    value, stamp = msg.twist.twist.linear.x, msg.header.stamp
+                else:
+                    value, stamp = msg.twist.linear.x, msg.header.stamp
+                if name == "grade":
+                    value = grade_to_rad(value, grade_unit)
+                elif name == "payload":
+                    value = payload_to_kg(value, payload_unit)
+                stamp_s = stamp.sec + stamp.nanosec * 1e-9 if stamp is not None and (stamp.sec or stamp.nanosec) else None
+                out.append(InputMessage(name, t_ns, stamp_s, float(value), conn.topic, conn.msgtype, bytes(raw)))
+        except BagError:
+            raise
+        except Exception as exc:
+            raise BagError(f"{path}: bag is truncated or corrupt after {len(out)} messages "
+                           f"({type(exc).__name__})") from None
+        info = {"path": str(path), "start_ns": reader.start_time, "end_ns": reader.end_time,
+                "message_count": reader.message_count, "topics": {n: c.topic for n, c in conns.values()}}
+    finally:
+        reader.close()
+    out.sort(key=lambda m: m.receive_ns)  # stable: keeps storage order for equal stamps
+    return out, info
+
+
+# ---------------------------------------------------------------- replay
+@dataclass
+class ReplayResult:
+    results: list[CycleResult]
+    info: dict[str, Any]
+    truck: TruckDescription
+    settings: MonitorSettings
+    inputs: list[InputMessage] = field(default_factory=list)
+    t0_ns: int = 0
+
+    def verdict_sequence(self) -> list[str]:
+        """Run-length-encoded verdicts: the order of distinct verdicts."""
+        seq: list[str] = []
+        for r in self.results:
+            if not seq or seq[-1] != r.verdict.name:
+                seq.append(r.verdict.name)
+        return seq
+
+
+def replay(path: str | Path, *, config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
+           topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None) -> ReplayResult:
+    """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time."""
+    truck, params = load_truck(config, overrides)
+    settings = MonitorSettings.from_params(params)
+    msgs, info = read_inputs(path, params, topics)
+    mon = Monitor(truck, settings)
+    period_ns = int(round(1e9 / params["monitor.rate_hz"]))
+    t0 = msgs[0].receive_ns
+    t_end = msgs[-1].receive_ns
+    n_cycles = (t_end - t0) // period_ns + 1
+    results: list[CycleResult] = []
+    k = 0
+    for c in range(n_cycles):
+        tick_ns = t0 + c * period_ns
+        now_s = tick_ns * 1e-9
+        while k < len(msgs) and msgs[k].receive_ns <= tick_ns:
+            m = msgs[k]
+            receive_s = m.receive_ns * 1e-9
+            mon.feed(m.name, m.stamp_s if m.stamp_s is not None else receive_s, m.value_si, receive_s)
+            k += 1
+        results.append(mon.step(now_s))
+        if progress and (c % 200 == 0 or c == n_cycles - 1):
+            progress(c + 1, n_cycles)
+    info["cycles"] = n_cycles
+    info["rate_hz"] = params["monitor.rate_hz"]
+    return ReplayResult(results, info, truck, settings, msgs, t0)
+
+
+# ---------------------------------------------------------------- outputs
+TIMELINE_FIELDS = ("t_s", "stamp_ns", "verdict", "raw_class", "level", "margin", "robust_margin", "zeta_min",
+                   "frequency_hz", "growth_rate_per_s", "max_safe_speed_mps", "speed_mps", "accel_mps2",
+                   "grade_percent", "payload_t", "message")
+
+
+def _series(res: ReplayResult) -> dict[str, np.ndarray]:
+    def col(key: str) -> np.ndarray:
+        return np.array([float(r.values.get(key, "nan")) for r in res.results])
+    rs = res.results
+    return {"t_s": np.array([r.time_s - res.t0_ns * 1e-9 for r in rs]),
+            "margin": np.array([r.margin for r in rs]), "robust_margin": np.array([r.robust_margin for r in rs]),
+            "speed_mps": col("speed_mps"), "speed_kmh": col("speed_mps") * 3.6, "grade_percent": col("grade_percent"),
+            "payload_t": col("payload_t"), "accel_mps2": col("accel_mps2")}
+
+
+def summarize(res: ReplayResult) -> dict[str, Any]:
+    """Time and distance in each verdict, worst margin and when, warning episodes."""
+    s = _series(res)
+    dt = 1.0 / res.info["rate_hz"]
+    verdicts = [r.verdict.name for r in res.results]
+    speed = np.nan_to_num(s["speed_mps"], nan=0.0)
+    time_in = {v.name: 0.0 for v in StabilityClass}
+    dist_in = {v.name: 0.0 for v in StabilityClass}
+    for v, sp in zip(verdicts, speed):
+        time_in[v] += dt
+        dist_in[v] += sp * dt
+    margins = s["margin"]
+    finite = np.isfinite(margins)
+    worst = int(np.nanargmin(np.where(finite, margins, np.inf))) if finite.any() else None
+    episodes = []
+    start = None
+    for i, v in enumerate(verdicts + ["END"]):
+        warn = v in ("POTENTIALLY_UNSTABLE", "UNSTABLE")
+        if warn and start is None:
+            start = i
+        elif not warn and start is not None:
+            seg = slice(start, i)
+            m = margins[seg]
+            episodes.append({"start_s": round(float(s["t_s"][start]), 3), "end_s": round(float(s["t_s"][i - 1] + dt), 3),
+                             "peak": "UNSTABLE" if "UNSTABLE" in verdicts[seg] else "POTENTIALLY_UNSTABLE",
+                             "worst_margin": float(np.nanmin(m)) if np.isfinite(m).any() else None,
+                             "message": res.results[start].message})
+            start = None
+    rejected: dict[str, int] = {}
+    last = res.results[-1] if res.results else None
+    if last:
+        for st in last.inputs:
+            rejected[st.name] = int(st.values["rejected"])
+    return {"bag": res.info["path"], "truck": res.truck.id, "cycles": len(res.results), "rate_hz": res.info["rate_hz"],
+            "duration_s": round(len(res.results) * dt, 3),
+            "time_s": {k: round(v, 3) for k, v in time_in.items() if v > 0},
+            "distance_m": {k: round(v, 1) for k, v in dist_in.items() if time_in[k] > 0},
+            "worst_margin": None if worst is None else {"margin": float(margins[worst]), "t_s": round(float(s["t_s"][worst]), 3),
+                                                         "verdict": verdicts[worst], "message": res.results[worst].message},
+            "warning_episodes": episodes, "warnings_raised": len(episodes),
+            "verdict_sequence": res.verdict_sequence(), "rejected_inputs": rejected,
+            "clock_resets": int(last.values.get("clock_resets", 0)) if last else 0,
+            "input_messages": len(res.inputs)}
+
+
+def write_timeline(res: ReplayResult, path: Path) -> None:
+    s = _series(res)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TIMELINE_FIELDS)
+        for i, r in enumerate(res.results):
+            w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name, r.level.name,
+                        repr(r.margin), repr(r.robust_margin), repr(r.zeta_min), repr(r.frequency_hz),
+                        repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps), r.values.get("speed_mps", "nan"),
+                        r.values.get("accel_mps2", "nan"), r.values.get("grade_percent", "nan"),
+                        r.values.get("payload_t", "nan"), r.message])
+
+
+def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False) -> None:
+    """Inputs (as read, re-serialised) and every output topic, with the node's QoS in the metadata."""
+    DiagArray, DiagStatus, KeyValue = (T["diagnostic_msgs/msg/DiagnosticArray"], T["diagnostic_msgs/msg/DiagnosticStatus"],
+                                       T["diagnostic_msgs/msg/KeyValue"])
+    Header, MAL, MAD = T["std_msgs/msg/Header"], T["std_msgs/msg/MultiArrayLayout"], T["std_msgs/msg/MultiArrayDimension"]
+    F64MA = T["std_msgs/msg/Float64MultiArray"]
+    ser = TYPESTORE.serialize_cdr
+    throttle = DiagnosticsThrottle()
+    with open_writer(path, storage, compress) as w:
+        inputs = {}
+        for m in res.inputs:  # the input topics exactly as recorded
+            if m.topic not in inputs:
+                inputs[m.topic] = w.add_connection(m.topic, m.msgtype, typestore=TYPESTORE,
+                                                   offered_qos_profiles=[sensor_qos()])
+        outs = {t: w.add_connection(t, mt, typestore=TYPESTORE, offered_qos_profiles=[q()]) for t, (mt, q) in OUTPUT_TOPICS.items()}
+        raw_in = iter(res.inputs)
+        pending = next(raw_in, None)
+        last_verdict = None
+        for r in res.results:
+            t_ns = int(round(r.time_s * 1e9))
+            while pending is not None and pending.receive_ns <= t_ns:
+                w.write(inputs[pending.topic], pending.receive_ns, pending.raw)
+                pending = next(raw_in, None)
+            w.write(outs["/hop_monitor/margin"], t_ns, _f64(r.margin))
+            w.write(outs["/hop_monitor/robust_margin"], t_ns, _f64(r.robust_margin))
+            w.write(outs["/hop_monitor/max_safe_speed"], t_ns, _f64(r.max_safe_speed_mps))
+            if r.verdict.name != last_verdict:
+                w.write(outs["/hop_monitor/verdict"], t_ns, ser(String(data=r.verdict.name), "std_msgs/msg/String"))
+                last_verdict = r.verdict.name
+            rows = np.array([x for m in r.modes for x in m.as_row()], dtype=np.float64)
+            layout = MAL(dim=[MAD(label="mode", size=len(r.modes), stride=len(r.modes) * len(MODE_FIELDS)),
+                              MAD(label=",".join(MODE_FIELDS) + " (label: 0=bounce, 1=pitch)", size=len(MODE_FIELDS),
+                                  stride=len(MODE_FIELDS))], data_offset=0)
+            w.write(outs["/hop_monitor/modes"], t_ns, ser(F64MA(layout=layout, data=rows), "std_msgs/msg/Float64MultiArray"))
+            if throttle.due(r, res.settings.diagnostics_period_s):
+                status = [DiagStatus(level=int(lv), name=n, message=msg, hardware_id=hw,
+                                     values=[KeyValue(key=k, value=str(v)) for k, v in vals.items()])
+                          for n, lv, msg, hw, vals in diagnostic_statuses(r, res.truck.id, res.info["topics"])]
+                w.write(outs["/diagnostics"], t_ns, ser(DiagArray(header=Header(stamp=_time(t_ns), frame_id=""),
+                                                                  status=status), "diagnostic_msgs/msg/DiagnosticArray"))
+
+
+def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag: bool = True,
+                         storage: str = "mcap", plot: bool = True) -> dict[str, Any]:
+    """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summ = summarize(res)
+    (out / "summary.json").write_text(json.dumps(summ, indent=2))
+    write_timeline(res, out / "timeline.csv")
+    if plot:
+        from .plots import replay_report
+        s = _series(res)
+        replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
+                      f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})", out / "report.png")
+    if results_bag:
+        bag = out / "results_bag"
+        _prepare_out(bag, overwrite=True)
+        write_results_bag(res, bag, storage)
+    return summ

@@ -1,0 +1,243 @@
+"""Bags: shipped bags replay to their stored summaries; storage formats agree; live == offline; errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+
+from hop_monitor.bags import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
+from hop_monitor.errors import BagError
+
+REPO = Path(__file__).resolve().parents[1]
+BAGS = REPO / "bags"
+WORN = REPO / "config" / "worn_tyres_truck.yaml"
+SHIPPED = {"synth/haul_cycle": None, "synth/haul_cycle_sqlite3": None, "synth/steep_loaded_descent": None,
+           "synth/sensor_dropout": None, "synth/noisy_sensors": None, "synth/unstable": WORN,
+           "live/steep_loaded_descent": None, "live/unstable": WORN}
+_CACHE: dict[str, object] = {}
+
+
+def replayed(name: str):
+    if name not in _CACHE:
+        _CACHE[name] = replay(BAGS / name, config=SHIPPED[name])
+    return _CACHE[name]
+
+
+def cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "hop_monitor.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def recorded(bag: Path, topic: str) -> list:
+    r = Reader(bag)
+    r.open()
+    try:
+        return [TYPESTORE.deserialize_cdr(raw, c.msgtype) for c, _, raw in r.messages() if c.topic == topic]
+    finally:
+        r.close()
+
+
+def rle(seq):
+    out = []
+    for v in seq:
+        if not out or out[-1] != v:
+            out.append(v)
+    return out
+
+
+def test_shipped_bags_stay_small():
+    total = sum(f.stat().st_size for f in BAGS.rglob("*") if f.is_file())
+    assert total < 5 * 1024 * 1024
+
+
+@pytest.mark.parametrize("name", list(SHIPPED))
+def test_shipped_bag_matches_stored_summary(name):
+    exp = json.loads((BAGS / "expected" / f"{name.replace('/', '_')}.json").read_text())
+    got = summarize(replayed(name))
+    for key in ("verdict_sequence", "time_s", "warnings_raised", "rejected_inputs", "cycles", "distance_m"):
+        assert got[key] == exp[key], key
+    assert got["worst_margin"]["margin"] == pytest.approx(exp["worst_margin"]["margin"], abs=1e-12)
+    assert got["worst_margin"]["t_s"] == exp["worst_margin"]["t_s"]
+
+
+def test_scenarios_show_what_they_are_for():
+    assert "UNSTABLE" in replayed("synth/unstable").verdict_sequence()
+    assert replayed("synth/steep_loaded_descent").verdict_sequence()[-1] == "POTENTIALLY_UNSTABLE"
+    assert "STALE" in replayed("synth/sensor_dropout").verdict_sequence()
+    noisy = summarize(replayed("synth/noisy_sensors"))["rejected_inputs"]
+    assert min(noisy.values()) > 20  # outliers and non-finite readings are rejected and counted
+
+
+def test_sqlite3_and_mcap_give_identical_results():
+    a, b = replayed("synth/haul_cycle"), replayed("synth/haul_cycle_sqlite3")
+    assert len(a.results) == len(b.results)
+    assert [r.margin for r in a.results] == pytest.approx([r.margin for r in b.results], abs=0, nan_ok=True)
+    assert all((x.margin == y.margin) or (np.isnan(x.margin) and np.isnan(y.margin)) for x, y in zip(a.results, b.results))
+    assert [r.verdict for r in a.results] == [r.verdict for r in b.results]
+
+
+@pytest.mark.parametrize("name", ["live/steep_loaded_descent", "live/unstable"])
+def test_recorded_bags_replay_to_their_recorded_outputs(name):
+    live = [m.data for m in recorded(BAGS / name, "/hop_monitor/verdict")]
+    live = [v for v in live if v != "STALE"] or live
+    assert rle(live) == [v for v in replayed(name).verdict_sequence() if v != "STALE"]
+
+
+def test_synth_is_reproducible_and_seeded(tmp_path):
+    for p, seed in (("a", 3), ("b", 3), ("c", 4)):
+        write_synth(tmp_path / p, "noisy_sensors", seed=seed, duration_s=20)
+    data = {p: [raw for _, _, raw in _messages(tmp_path / p)] for p in "abc"}
+    assert data["a"] == data["b"] and data["a"] != data["c"]
+    meta = (tmp_path / "a" / "metadata.yaml").read_text()
+    assert "version: 9" in meta and "std_msgs/msg/Float64" in meta
+
+
+def _messages(bag):
+    r = Reader(bag)
+    r.open()
+    try:
+        return list(r.messages())
+    finally:
+        r.close()
+
+
+def test_results_bag_holds_inputs_and_outputs_with_qos(tmp_path):
+    res = replay(BAGS / "synth/steep_loaded_descent")
+    write_replay_outputs(res, tmp_path, plot=False)
+    bag = tmp_path / "results_bag"
+    r = Reader(bag)
+    r.open()
+    conns = {c.topic: c for c in r.connections}
+    r.close()
+    assert {"/speed", "/grade", "/payload", "/hop_monitor/margin", "/hop_monitor/robust_margin",
+            "/hop_monitor/verdict", "/hop_monitor/modes", "/hop_monitor/max_safe_speed", "/diagnostics"} <= set(conns)
+    assert conns["/hop_monitor/verdict"].ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+    assert conns["/speed"].ext.offered_qos_profiles[0].reliability.name == "BEST_EFFORT"
+    assert conns["/hop_monitor/margin"].msgcount == len(res.results)
+    verdicts = [m.data for m in recorded(bag, "/hop_monitor/verdict")]
+    assert verdicts == res.verdict_sequence()
+    diag = recorded(bag, "/diagnostics")
+    assert diag[0].status[0].name == "hop_monitor: power hop" and diag[0].status[0].hardware_id == "reference-250t"
+    # the inputs in the results bag are the originals: replaying it gives the same answer
+    again = replay(bag)
+    assert [x.margin for x in again.results] == [x.margin for x in res.results]
+    files = {p.name for p in tmp_path.iterdir()}
+    assert {"timeline.csv", "summary.json", "results_bag"} <= files
+
+
+def test_replay_cli_writes_report(tmp_path):
+    out = cli("replay", str(BAGS / "synth/steep_loaded_descent"), "--out", str(tmp_path / "r"), "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert "x real time" in out.stdout and "verdicts: STABLE -> POTENTIALLY_UNSTABLE" in out.stdout
+    assert (tmp_path / "r" / "report.png").stat().st_size > 20_000
+
+
+# ---------------------------------------------------------------- error paths
+def _bad_bags(tmp_path: Path) -> dict[str, tuple[Path, str]]:
+    out = {}
+    good = tmp_path / "good"
+    write_synth(good, "steep_loaded_descent", duration_s=30)
+    # wrong type on /speed
+    wrong = tmp_path / "wrong"
+    with open_writer(wrong, "mcap") as w:
+        c = w.add_connection("/speed", "std_msgs/msg/String", typestore=TYPESTORE)
+        g = w.add_connection("/grade", "std_msgs/msg/Float64", typestore=TYPESTORE)
+        p = w.add_connection("/payload", "std_msgs/msg/Float64", typestore=TYPESTORE)
+        String = TYPESTORE.types["std_msgs/msg/String"]
+        w.write(c, 1, TYPESTORE.serialize_cdr(String(data="fast"), "std_msgs/msg/String"))
+        for conn in (g, p):
+            w.write(conn, 1, TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/Float64"](data=1.0), "std_msgs/msg/Float64"))
+    out["wrong type"] = (wrong, "topic /speed has type std_msgs/msg/String, expected std_msgs/msg/Float64")
+    empty = tmp_path / "empty"
+    with open_writer(empty, "mcap") as w:
+        for t in ("/speed", "/grade", "/payload"):
+            w.add_connection(t, "std_msgs/msg/Float64", typestore=TYPESTORE)
+    out["empty"] = (empty, "bag is empty")
+    missing = tmp_path / "missing"
+    with open_writer(missing, "sqlite3") as w:
+        c = w.add_connection("/speed", "std_msgs/msg/Float64", typestore=TYPESTORE)
+        w.write(c, 1, TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/Float64"](data=1.0), "std_msgs/msg/Float64"))
+    out["missing topic"] = (missing, "missing topic /grade")
+    trunc = tmp_path / "truncated"
+    shutil.copytree(good, trunc)
+    mcap = next(trunc.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    out["truncated"] = (trunc, "truncated")
+    nometa = tmp_path / "nometa"
+    write_synth(nometa, "steep_loaded_descent", duration_s=5, storage="sqlite3")
+    (nometa / "metadata.yaml").unlink()
+    out["sqlite3 without metadata"] = (nometa, "cannot open bag")
+    out["no such bag"] = (tmp_path / "nope", "no such bag")
+    return out
+
+
+def test_every_bad_bag_gets_one_line_and_exit_2(tmp_path):
+    for what, (bag, needle) in _bad_bags(tmp_path).items():
+        with pytest.raises(BagError) as exc:
+            replay(bag)
+        assert needle in str(exc.value) and str(bag) in str(exc.value), what
+        out = cli("replay", str(bag), "--out", str(tmp_path / "o"), "--no-progress")
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and needle in lines[0], (what, out.stderr)
+        assert "Traceback" not in out.stderr
+
+
+# ---------------------------------------------------------------- live == offline
+@pytest.mark.ros
+@pytest.mark.slow
+def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
+    """hop_monitor_node (own process, sim time, worn-tyre truck) fed by `hop-monitor play --rate 10`."""
+    import rclpy
+    from std_msgs.msg import String
+
+    from hop_monitor.node import VERDICT_QOS
+
+    bag = BAGS / "synth/unstable"
+    env = dict(os.environ)
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "--params-file", str(WORN),
+                             "-p", "use_sim_time:=true"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    sub = rclpy.create_node("verdict_listener", context=ctx)
+    got: list[str] = []
+    sub.create_subscription(String, "/hop_monitor/verdict", lambda m: got.append(m.data), VERDICT_QOS)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(sub)
+    player = None
+    try:
+        deadline = time.monotonic() + 30
+        while sub.count_publishers("/hop_monitor/verdict") == 0:
+            assert time.monotonic() < deadline and node.poll() is None, "node did not start"
+            ex.spin_once(timeout_sec=0.05)
+        player = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(bag), "--rate", "10"], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 120
+        while player.poll() is None:
+            assert time.monotonic() < deadline, "play did not finish"
+            ex.spin_once(timeout_sec=0.05)
+        assert player.returncode == 0, player.stderr.read().decode()
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        if player and player.poll() is None:
+            player.kill()
+        node.send_signal(signal.SIGINT)
+        node.wait(timeout=15)
+        ex.shutdown()
+        sub.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    live = [v for v in rle(got) if v != "STALE"]
+    offline = [v for v in replayed("synth/unstable").verdict_sequence() if v != "STALE"]
+    assert live == offline, (got, offline)
+    assert "UNSTABLE" in live
