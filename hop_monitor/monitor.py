@@ -238,6 +238,14 @@ class Monitor:
         self.standstill = False
         self._passive_cache: tuple[float, list] | None = None
         self._build_uncertainty()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernels now, not in the first cycle (a first call costs ~0.5 s)."""
+        vp = self.truck.at_payload(np.zeros(2))
+        p = prepare(vp, np.array([5.0, 8.0]), 0.0, 0.0, self.settings.model_options)
+        p.fast_class()
+        p.worst_margin()
 
     # ------------------------------------------------------------ settings
     def update_settings(self, **changes: Any) -> None:

@@ -47,8 +47,10 @@ LIVE = {p.name for p in ALL_PARAMS if not p.read_only}
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    # dynamic typing: our validator checks types, with messages that name the parameter (and
+    # accepts an integer for a float parameter, as a YAML author expects)
     d = ParameterDescriptor(description=f"{spec.description}" + (f" [{spec.unit}]" if spec.unit else ""),
-                            read_only=spec.read_only)
+                            read_only=spec.read_only, dynamic_typing=True)
     if spec.choices:
         d.additional_constraints = "one of: " + ", ".join(spec.choices)
     elif spec.kind is float and spec.lo is not None and spec.hi is not None:
@@ -75,6 +77,12 @@ class HopMonitorNode(Node):
                 self.declare_parameter(spec.name, defaults[spec.name], _descriptor(spec))
             except ParameterException as exc:  # out of range or wrong type at start-up
                 raise ConfigError(f"parameter {spec.name}: {exc}") from None
+        # rclpy ignores overrides of undeclared names: refuse them, a typo must not pass silently
+        declared = {s.name for s in ALL_PARAMS}
+        unknown = sorted(n for n in self._parameter_overrides
+                         if n not in declared and n != "use_sim_time" and not n.startswith("qos_overrides."))
+        if unknown:
+            raise ConfigError(f"unknown parameter(s) {', '.join(unknown)} (see hop_monitor_node --help)")
         params = validate_params({s.name: self.get_parameter(s.name).value for s in ALL_PARAMS},
                                  source="parameters")
         self.truck = TruckDescription.from_params(params, source="parameters")
@@ -216,15 +224,47 @@ def spin_until_signal(node: Node, executor: SingleThreadedExecutor, stop: Callab
         executor.spin_once(timeout_sec=0.1)
 
 
+USAGE = """usage: hop_monitor_node [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]
+
+Power-hop monitor node (node name hop_monitor). Subscribes to speed (m/s), grade (%), payload (t);
+publishes ~/margin, ~/robust_margin, ~/verdict (latched), ~/modes, ~/max_safe_speed, /diagnostics.
+A params file must describe the whole truck (every truck.* field; monitor.* and input.* may be
+omitted); without one the reference 250-ton truck of config/reference_truck.yaml is monitored.
+
+Parameters (NAME, range, live or read-only):
+"""
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The --params-file arguments of a ROS command line."""
+    return [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: ``hop_monitor_node [--ros-args --params-file F -p name:=value -r from:=to]``."""
     args = list(sys.argv if argv is None else argv)
+    if any(a in ("-h", "--help") for a in args[1:]) and "--ros-args" not in args:
+        sys.stdout.write(USAGE + "\n".join(f"  {p.name:40s} {p.range_text():28s} "
+                                            f"{'live' if not p.read_only else 'read-only':9s} {p.description}"
+                                            for p in ALL_PARAMS) + "\n")
+        return 0
+    # the same validation as the offline tools: missing truck fields, unknown keys, types, ranges
+    try:
+        for f in params_files(args):
+            load_params_file(f)
+    except ConfigError as exc:
+        sys.stderr.write(f"hop_monitor_node: error: {exc}\n")
+        return 2
     stopping: list[str] = []
 
     def _on_signal(signum, _frame):
         stopping.append(signal.Signals(signum).name)
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl refuses the command line (bad remap, unparsable params file...)
+        sys.stderr.write(f"hop_monitor_node: error: ROS arguments refused: {str(exc).splitlines()[0]}\n")
+        return 2
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     node = None

@@ -18,3 +18,12 @@ from hop_monitor.truck import TruckDescription, default_truck  # noqa: E402
 @pytest.fixture(scope="session")
 def truck() -> TruckDescription:
     return default_truck()
+
+
+@pytest.fixture
+def harness(request):
+    """A real HopMonitorNode on sim time, driven over DDS (see ros_harness.py); parametrize indirectly."""
+    from ros_harness import Harness
+    h = Harness(**getattr(request, "param", {}))
+    yield h
+    h.close()

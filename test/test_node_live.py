@@ -23,14 +23,6 @@ UNSTABLE = {"truck.tyre_damping_front_n_s_per_m": 5000.0, "truck.tyre_damping_re
             "truck.iyy_full_kg_m2": 3.5e6, "truck.h_full_m": 5.0615}
 
 
-@pytest.fixture
-def harness(request):
-    kwargs = getattr(request, "param", {})
-    h = Harness(**kwargs)
-    yield h
-    h.close()
-
-
 def core_margin(overrides, speed, grade_pct, payload_t):
     truck, params = load_truck(None, overrides)
     v = evaluate(truck.at_payload(payload_t * 1000), speed, grade_percent_to_rad(grade_pct), 0.0,
