@@ -32,6 +32,9 @@ BACKWARD_JUMP_S = 0.5  # the clock going back more than this resets filters and 
 # Standstill band (m/s): below ENTER the truck counts as stopped until it passes EXIT, so a
 # noisy speed near zero does not flap between "standstill" and a verdict.
 STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS = 0.5, 1.0
+# A haul truck's longitudinal acceleration stays well inside this (m/s^2); a larger filter rate is a
+# start-up or sensor transient, clipped before it enters the operating point (and reported).
+MAX_ACCEL_MPS2 = 5.0
 
 
 @dataclass(frozen=True)
@@ -330,6 +333,8 @@ class Monitor:
             return self._empty(now_s, StabilityClass.STALE, DiagnosticLevel.STALE, f"STALE: {why}", inputs, samples)
         speed = samples["speed"].value
         accel = samples["speed"].rate if self.settings.use_acceleration else 0.0
+        accel_clipped = abs(accel) > MAX_ACCEL_MPS2
+        accel = max(-MAX_ACCEL_MPS2, min(MAX_ACCEL_MPS2, accel))
         grade = samples["grade"].value
         payload = min(max(samples["payload"].value, 0.0), 1.5 * self.truck.payload_capacity_kg)
         self.standstill = speed < (STANDSTILL_EXIT_MPS if self.standstill else STANDSTILL_ENTER_MPS)
@@ -340,7 +345,12 @@ class Monitor:
                                "model not applicable", inputs, samples,
                                {"speed_mps": _fmt(speed), "payload_t": _fmt(payload / 1000)})
         try:
-            return self._evaluate(now_s, speed, accel, grade, payload, inputs, samples)
+            r = self._evaluate(now_s, speed, accel, grade, payload, inputs, samples)
+            if accel_clipped:
+                r.values["accel_clipped"] = "true"
+                r = replace(r, message=r.message + f"; speed-rate estimate beyond +-{MAX_ACCEL_MPS2:g} m/s^2 "
+                            "(clipped): check the speed sensor")
+            return r
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
             self.eigen_failures += 1
             self.hysteresis.step(StabilityClass.INFEASIBLE, math.nan)

@@ -222,3 +222,12 @@ def test_live_setting_change_applies():
     m.update_settings(zeta_sm=0.02)
     after = drive(m, 0.2, 11.1, -10.0, 227.0, t0=1.0)[-1].margin
     assert after == pytest.approx(before + 0.03, abs=1e-6)
+
+
+def test_implausible_acceleration_is_clipped_and_reported():
+    m = make()
+    # a speed sensor that jumps 3 m/s per 50 ms for a while: the filter's rate runs away
+    res = drive(m, 0.5, lambda t: 5.0 + 20.0 * t, 0.0, 0.0)  # 20 m/s^2: no haul truck does that
+    r = res[-1]
+    assert r.values.get("accel_clipped") == "true" and "clipped" in r.message
+    assert abs(float(r.values["accel_mps2"])) <= 5.0
