@@ -184,11 +184,20 @@ def classify_batch(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.nda
     return out.reshape(shape)
 
 
+@njit(cache=True, inline="always")
+def _sector_hit(B, k, k1, k2, k3, k4, k5):
+    """Member k has a root with zeta <= z (z = sin phi, k_d = cos(d phi))."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0,
+                                                           k1, k2, k3, k4, k5)
+    return not _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10)
+
+
 @njit(cache=True)
-def _worst_zeta(m, I, C, K, iters, unstable):
+def _worst_zeta(m, I, C, K, iters, hi0, unstable):
     n = m.shape[0]
     B = np.empty((n, 6))
-    n_ok = 0
+    cand = np.empty(n, dtype=np.int64)
+    n_c = 0
     for k in range(n):
         a0, a1, a2, a3, a4, a5 = quintic(m[k], I[k], C[k], K[k])
         inv5 = 1.0 / a5
@@ -196,39 +205,42 @@ def _worst_zeta(m, I, C, K, iters, unstable):
         if not (a0 > 0.0 and _hurwitz5(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0)):
             unstable[k] = True
         else:
-            n_ok += 1
-    if n_ok == 0:
+            cand[n_c] = k
+            n_c += 1
+    if n_c == 0:
         return np.nan
-    # invariant: no stable member has zeta_min <= lo; some member has zeta_min <= hi (1 at worst)
+    # Bisection on z with pruning. Invariant: every member has zeta_min > lo; some candidate has
+    # zeta_min <= hi, and only candidates can (a member that passed at z has zeta_min > z >= hi).
     lo, hi = 0.0, 1.0
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        phi = math.asin(mid)
+    z = hi0
+    for it in range(iters + 1):
+        if it > 0 or not (0.0 < z < 1.0):
+            z = 0.5 * (lo + hi)
+        phi = math.asin(z)
         k1, k2, k3, k4, k5 = math.cos(phi), math.cos(2 * phi), math.cos(3 * phi), math.cos(4 * phi), math.cos(5 * phi)
-        hit = False
-        for k in range(n):
-            if unstable[k]:
-                continue
-            r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0,
-                                                                   k1, k2, k3, k4, k5)
-            if not _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10):
-                hit = True
-                break
-        if hit:
-            hi = mid
+        n_hit = 0
+        for j in range(n_c):
+            k = cand[j]
+            if _sector_hit(B, k, k1, k2, k3, k4, k5):
+                cand[n_hit] = k  # keep only the members at or below z
+                n_hit += 1
+        if n_hit > 0:
+            hi = z
+            n_c = n_hit
         else:
-            lo = mid
+            lo = z
     return hi
 
 
 def worst_zeta(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.ndarray,
-               iters: int = 28) -> tuple[float, np.ndarray]:
+               iters: int = 28, hint: float = math.nan) -> tuple[float, np.ndarray]:
     """Least zeta_min over a batch of non-growing cases, by bisection on the rotated Hurwitz test
     ("some mode has zeta <= z" is monotone in z), to 2**-iters; and the mask of growing (unstable)
-    cases, which the test cannot rank (the caller takes their eigenvalues). NaN: all are growing."""
+    cases, which the test cannot rank (the caller takes their eigenvalues). NaN: all are growing.
+    ``hint``: a likely value (e.g. the nominal member's exact zeta_min) tried first; it only saves work."""
     md = np.ascontiguousarray(mass_diag.reshape(-1, 3))
     C = np.ascontiguousarray(damping.reshape(-1, 9))
     K = np.ascontiguousarray(stiffness.reshape(-1, 9))
     unstable = np.zeros(md.shape[0], dtype=np.bool_)
-    z = _worst_zeta(md[:, 0].copy(), md[:, 1].copy(), C, K, iters, unstable)
+    z = _worst_zeta(md[:, 0].copy(), md[:, 1].copy(), C, K, iters, float(hint), unstable)
     return float(z), unstable

@@ -411,7 +411,7 @@ class Monitor:
         verdict = self.hysteresis.step(raw, margin)
         # margin > 0 is exactly class STABLE, so the scan needs no eigenvalues
         max_safe = self._max_safe_speed(batch.take(slice(1, 1 + n_scan)).fast_class() == StabilityClass.STABLE)
-        robust_margin = batch.take(slice(1 + n_scan, None)).worst_margin()
+        robust_margin = batch.take(slice(1 + n_scan, None)).worst_margin(hint_zeta=float(v.zeta_min[0]) + 1e-12)
         modes = self._modes(vp, v, payload)
         level, message = self._message(verdict, raw, margin, modes, float(v.growth_rate_per_s[0]), max_safe, flags,
                                        float(op.power_w[0]))

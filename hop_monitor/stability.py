@@ -179,7 +179,7 @@ class Prepared:
                                     self.options.zeta_sm)
         return out
 
-    def worst_margin(self) -> float:
+    def worst_margin(self, hint_zeta: float = math.nan) -> float:
         """Least margin over the feasible cases: bisection on the Hurwitz test for the non-growing
         ones, eigenvalues for the growing ones (whose margins are below any non-growing one)."""
         from .fastclass import worst_zeta
@@ -187,7 +187,7 @@ class Prepared:
         f = np.flatnonzero(self.feasible)
         if f.size == 0:
             return math.nan
-        z, growing = worst_zeta(self.mx.mass_diag[f], self.mx.damping[f], self.mx.stiffness[f])
+        z, growing = worst_zeta(self.mx.mass_diag[f], self.mx.damping[f], self.mx.stiffness[f], hint=hint_zeta)
         if growing.any():
             return float(np.nanmin(finish(self.take(f[growing])).margin))
         return z - self.options.zeta_sm

@@ -71,3 +71,14 @@ def test_package_xml_is_format_3_ament_python():
     deps = {d.name for d in pkg.exec_depends}
     assert {"rclpy", "std_msgs", "diagnostic_msgs", "nav_msgs", "geometry_msgs", "python3-numpy",
             "python3-scipy"} <= deps
+
+
+def test_installed_node_executable_runs(colcon_ws, tmp_path):
+    exe = colcon_ws / "install/hop_monitor/lib/hop_monitor/hop_monitor_node"
+    out = subprocess.run([str(exe), "--help"], cwd=tmp_path, env=_env(colcon_ws), capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "usage: hop_monitor_node" in out.stdout and "truck.mass_empty_kg" in out.stdout
+    bad = subprocess.run([str(exe), "--ros-args", "-p", "monitor.zeta_sm:=0.9"], cwd=tmp_path, env=_env(colcon_ws),
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "monitor.zeta_sm" in bad.stderr
