@@ -75,13 +75,19 @@ def main() -> int:
     node = HopMonitorNode()
     import gc
     gc.freeze()
-    ticks: list[tuple[float, float]] = []
+    cap = int(args.minutes * 60 * 20 * 1.2) + 1000
+    tick_t = np.zeros(cap)  # preallocated: the bench itself must not grow the process
+    tick_d = np.zeros(cap)
+    n_ticks = [0]
     inner = node._tick
 
     def timed_tick():
         t0 = time.perf_counter()
         inner()
-        ticks.append((t0, time.perf_counter() - t0))
+        k = n_ticks[0]
+        if k < cap:
+            tick_t[k], tick_d[k] = t0, time.perf_counter() - t0
+            n_ticks[0] = k + 1
     node.timer.destroy()
     node.timer = node.create_timer(1.0 / 20.0, timed_tick)
     ex = rclpy.executors.SingleThreadedExecutor()
@@ -92,7 +98,7 @@ def main() -> int:
         while node.monitor.filters["speed"].accepted == 0:
             ex.spin_once(timeout_sec=0.05)
         start = time.perf_counter()
-        ticks.clear()
+        n_ticks[0] = 0
         end = start + args.minutes * 60
         next_mem = start + 10
         while time.perf_counter() < end:
@@ -114,8 +120,8 @@ def main() -> int:
     f = node.monitor.filters
     received = sum(x.accepted + sum(x.rejected.values()) for x in f.values())
     rejected = {k: dict((r, c) for r, c in x.rejected.items() if c) for k, x in f.items()}
-    t = np.array([a for a, _ in ticks]) - start
-    d = np.array([b for _, b in ticks]) * 1e3
+    t = tick_t[:n_ticks[0]] - start
+    d = tick_d[:n_ticks[0]] * 1e3
     expected = int(wall * 20)
     print(f"soak: {wall / 60:.1f} min, inputs at 50 Hz x 3 topics, node at 20 Hz (wall clock)")
     print(f"  memory RSS: start {mem[0][1]:.1f} MB, after 10 s {mem[1][1]:.1f} MB, end {mem[-1][1]:.1f} MB "
@@ -124,7 +130,7 @@ def main() -> int:
     p99 = [float(np.percentile(d[minute == m], 99)) for m in range(int(minute.max()) + 1)]
     print("  cycle time p99 per minute (ms): " + " ".join(f"{x:.2f}" for x in p99)
           + f"   (p50 overall {np.percentile(d, 50):.2f} ms, max {d.max():.2f} ms)")
-    print(f"  cycles: {len(ticks)} of {expected} expected ({expected - len(ticks)} missed)")
+    print(f"  cycles: {n_ticks[0]} of {expected} expected ({expected - n_ticks[0]} missed)")
     print(f"  inputs: {sent} sent, {received} received by the node ({sent - received} dropped); rejected {rejected}")
     return 0
 
