@@ -27,13 +27,29 @@ from std_msgs.msg import Float64, String
 from .node import OUTPUT_QOS, VERDICT_QOS
 from .scenarios import generate
 
-__all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery", "time_msg"]
+__all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery", "time_msg", "spawn_node", "stop_node"]
 
 
 def ensure_local_discovery() -> None:
     """DDS discovery stays on this machine; pick a private domain unless one is set."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 70))
+
+
+def spawn_node(*ros_args: str) -> subprocess.Popen:
+    """hop_monitor_node in its own process on sim time (this process drives /clock)."""
+    return subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
+                             *ros_args], env=dict(os.environ))
+
+
+def stop_node(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """SIGINT (the node publishes its final STALE and exits), SIGKILL if it does not."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def time_msg(t_s: float) -> Time:
@@ -82,9 +98,7 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
              echo_period_s: float = 5.0, out=sys.stdout) -> int:
     """Run the demo; prints the echo stream and returns 0 on a clean run."""
     ensure_local_discovery()
-    env = dict(os.environ)
-    node_proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true"],
-                                 env=env)
+    node_proc = spawn_node()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     state = {"sim_t": 0.0, "last_echo": -1e9, "verdicts": [], "margin": math.nan, "message": ""}
@@ -144,12 +158,7 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
         print(f"# verdict sequence: {seq}", file=out, flush=True)
         return 0
     finally:
-        node_proc.send_signal(signal.SIGINT)
-        try:
-            node_proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            node_proc.kill()
-            node_proc.wait()
+        stop_node(node_proc)
         executor.shutdown()
         pub.destroy_node()
         echo.destroy_node()

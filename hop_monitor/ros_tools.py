@@ -7,10 +7,7 @@ Messages stay serialized end to end: rosbags CDR bytes are published and receive
 from __future__ import annotations
 
 import math
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Sequence
@@ -22,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 
 from .bags import OUTPUT_TOPICS, TYPESTORE, _open, _prepare_out, latched_qos, open_writer, reliable_qos, sensor_qos
 from .errors import BagError
-from .ros_demo import TelemetryPublisher, ensure_local_discovery, time_msg
+from .ros_demo import TelemetryPublisher, ensure_local_discovery, spawn_node, stop_node, time_msg
 
 __all__ = ["play", "record", "record_live_demo"]
 
@@ -171,10 +168,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
     ensure_local_discovery()
     out = Path(out)
     _prepare_out(out, overwrite)
-    args = [sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true"]
-    for k, v in (overrides or {}).items():
-        args += ["-p", f"{k}:={v}"]
-    proc = subprocess.Popen(args, env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = spawn_node(*[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")])
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     pub = TelemetryPublisher(scenario, seed=seed, context=ctx, rate_hz=rate_hz)
@@ -203,11 +197,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
                 ex.spin_once(timeout_sec=0.02)
         return {"messages": rec.count}
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_node(proc)
         ex.shutdown()
         pub.destroy_node()
         rec_node.destroy_node()
