@@ -22,7 +22,7 @@ import numpy as np
 from hop_monitor.dynamics import state_matrix
 from hop_monitor.fastclass import classify_batch
 from hop_monitor.stability import ModelOptions, classify, evaluate
-from hop_monitor.sweep import AXES, load_grid, run_sweep, scenario_params
+from hop_monitor.sweep import load_grid, run_sweep, scenario_params
 from hop_monitor.truck import load_truck
 
 

@@ -131,8 +131,10 @@ def format_point_table(r: dict[str, Any]) -> str:
             z = "   -" if e["zeta"] is None else f"{e['zeta']:9.4f}"
             lines.append(f"  {e['real_per_s']:12.4f} {e['imag_rad_per_s']:12.4f} {z} {e['frequency_hz']:8.3f}")
         lines.append("")
+    if r["verdict"] == "INFEASIBLE":
+        return "\n".join(lines + [f"Verdict          INFEASIBLE  ({r['reason']}): no stability class, margin n/a"])
     lines += [
-        f"Verdict          {r['verdict']}" + (f"  ({r['reason']})" if r["verdict"] == "INFEASIBLE" else ""),
+        f"Verdict          {r['verdict']}",
         f"  zeta_min       {r['zeta_min']:.4f}   (zeta_SM {r['zeta_sm']:g})",
         f"  margin         {r['margin']:+.4f}",
         f"  least-damped   {r['frequency_hz']:.3f} Hz, growth rate {r['growth_rate_per_s']:+.4f} 1/s",

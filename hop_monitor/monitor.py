@@ -15,8 +15,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .dynamics import state_matrix, tyre_matrices
-from .estimator import GRADE, PAYLOAD, REJECT_REASONS, SPEED, InputFilter
-from .operating_point import MIN_SPEED_MPS, Feasibility, grade_percent_to_rad
+from .estimator import GRADE, PAYLOAD, SPEED, InputFilter
+from .operating_point import Feasibility, grade_percent_to_rad
 from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
 from .truck import TruckDescription, VehicleParams
 

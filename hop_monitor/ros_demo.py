@@ -36,6 +36,15 @@ def ensure_local_discovery() -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", str(20 + os.getpid() % 70))
 
 
+def _yaml_float(x: float) -> str:
+    """A float as ros2 topic echo prints it (YAML: .nan, .inf)."""
+    if math.isnan(x):
+        return ".nan"
+    if math.isinf(x):
+        return ".inf" if x > 0 else "-.inf"
+    return repr(x)
+
+
 def spawn_node(*ros_args: str) -> subprocess.Popen:
     """hop_monitor_node in its own process on sim time (this process drives /clock)."""
     return subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
@@ -108,7 +117,7 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
         if state["sim_t"] - state["last_echo"] >= echo_period_s:
             state["last_echo"] = state["sim_t"]
             print(f"# /hop_monitor/margin  (t = {state['sim_t']:6.1f} s)   {state['message']}", file=out)
-            print(f"data: {msg.data}\n---", file=out, flush=True)
+            print(f"data: {_yaml_float(msg.data)}\n---", file=out, flush=True)
 
     def on_verdict(msg: String) -> None:
         state["verdicts"].append((round(state["sim_t"], 1), msg.data))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -29,7 +28,7 @@ from .fastclass import classify_one, cos_table
 from .operating_point import Feasibility, grade_percent_to_rad, operating_point
 from .params import default_config_path
 from .stability import ModelOptions, StabilityClass, evaluate
-from .truck import GRAVITY_MPS2, TruckDescription, VehicleParams, load_truck
+from .truck import TruckDescription, VehicleParams, load_truck
 
 __all__ = ["AXES", "Grid", "Scenario", "load_grid", "default_grid_path", "run_sweep", "chunk_result",
            "scenario_params", "SweepResult", "CHOICES"]

@@ -241,3 +241,19 @@ def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
     offline = [v for v in replayed("synth/unstable").verdict_sequence() if v != "STALE"]
     assert live == offline, (got, offline)
     assert "UNSTABLE" in live
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_record_live_node_then_replay_gives_the_recorded_verdicts(tmp_path):
+    """`hop-monitor record --scenario`: the live node recorded through ROS; its bag replays to its own verdicts."""
+    out = tmp_path / "live"
+    run = cli("record", "--out", str(out), "--scenario", "steep_loaded_descent", "--speedup", "10", timeout=180)
+    assert run.returncode == 0, run.stderr
+    r = Reader(out)
+    r.open()
+    topics = {c.topic: c.msgcount for c in r.connections}
+    r.close()
+    assert topics["/speed"] > 1000 and topics["/hop_monitor/margin"] > 1500 and topics["/diagnostics"] > 50
+    live = [m.data for m in recorded(out, "/hop_monitor/verdict") if m.data != "STALE"]
+    assert rle(live) == [v for v in replay(out).verdict_sequence() if v != "STALE"] == ["STABLE", "POTENTIALLY_UNSTABLE"]

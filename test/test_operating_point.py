@@ -104,7 +104,7 @@ def test_invalid_speed_is_flagged_not_computed(truck):
 def test_reference_grid_corners_feasibility_matches_formulas(truck):
     """model.md §5 corners: flags equal an independent evaluation of each check."""
     P_max, n_r = 1.864e6, 4
-    for payload, (a_lo, a_hi), (I_lo, I_hi) in [(0.0, (2.950, 3.186), (5e5, 3e6)),
+    for payload, (a_lo, a_hi), _iyy_range in [(0.0, (2.950, 3.186), (5e5, 3e6)),
                                                  (227e3, (3.540, 4.130), (2e6, 8e6))]:
         base = truck.at_payload(payload)
         for g, V, rho, h, a in itertools.product((-16, 16), (8 / 3.6, 56.3 / 3.6), (0.01, 0.05),

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from hop_monitor.errors import ConfigError
-from hop_monitor.estimator import PAYLOAD, SPEED, InputFilter
+from hop_monitor.estimator import SPEED, InputFilter
 from hop_monitor.monitor import Hysteresis, Monitor, MonitorSettings
 from hop_monitor.operating_point import Feasibility
 from hop_monitor.params import TRUCK_PARAMS, validate_value
