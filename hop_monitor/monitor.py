@@ -343,7 +343,8 @@ class Monitor:
             return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.OK,
                                f"INFEASIBLE: standstill (speed {speed:.2f} m/s): no power hop possible, "
                                "model not applicable", inputs, samples,
-                               {"speed_mps": _fmt(speed), "payload_t": _fmt(payload / 1000)})
+                               {"speed_mps": _fmt(speed), "accel_mps2": _fmt(accel),
+                                "grade_percent": _fmt(100 * math.tan(grade)), "payload_t": _fmt(payload / 1000)})
         try:
             r = self._evaluate(now_s, speed, accel, grade, payload, inputs, samples)
             if accel_clipped:

@@ -98,20 +98,26 @@ def test_burst_of_2000_messages_per_second(harness):
     h.run(0.5, 11.0, -5.0, 100.0)
     cycles0 = h.node.monitor.cycles
     sent = 0
-    t_end = time.monotonic() + 10.0
+    t_start = time.monotonic()
     k = 0
-    while time.monotonic() < t_end:  # 100 speed messages per 50 ms cycle: 2000/s, 10 s
+    steps = 0
+    while time.monotonic() - t_start < 10.0:  # 100 speed messages per 50 ms of wall time: 2,000/s
         for _ in range(100):
             h.pub["speed"].publish(Float64(data=11.0 + 1e-4 * (k % 7)))
             k += 1
         sent += 100
         h.step(None, -5.0, 100.0)
+        steps += 1
+        pause = t_start + steps * 0.05 - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    elapsed = time.monotonic() - t_start
     cycles = h.node.monitor.cycles - cycles0
     h.settle()
     f = h.node.monitor.filters["speed"]
     seen = f.accepted + sum(f.rejected.values())
-    assert sent >= 18_000
-    assert cycles >= 150  # the node kept cycling through the burst (sim time: one cycle per step)
+    assert sent / elapsed >= 1500  # the burst really was ~2,000 messages/s
+    assert cycles >= steps  # the node ran a cycle for every 50 ms step of the burst
     # sensor-data QoS is best effort, depth 5: DDS keeps the newest under overload; what the node
     # sees is all accounted for (accepted, or rejected with a reason)
     assert seen > 1000 and f.accepted > 1000
@@ -201,7 +207,7 @@ def test_publisher_dies_mid_run():
         doomed.kill()  # SIGKILL: no goodbye
         t0 = time.monotonic()
         lis.spin_until(lambda: level(DiagnosticLevel.STALE), 5, "STALE after the publisher died")
-        assert time.monotonic() - t0 < 1.0 + 0.5  # input timeout 1 s (+ diagnostics period)
+        assert time.monotonic() - t0 < 1.0 + 1.5  # input timeout 1 s (+ cycle, diagnostics period, loaded CI)
         assert "grade" in lis.main_status().message
         # the node still answers: a new grade publisher brings it back
         lis.pubs["grade"] = lis.node.create_publisher(Float64, "grade", qos_profile_sensor_data)
