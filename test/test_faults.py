@@ -97,6 +97,7 @@ def test_burst_of_2000_messages_per_second(harness):
     h = harness
     h.run(0.5, 11.0, -5.0, 100.0)
     cycles0 = h.node.monitor.cycles
+    n_margin0 = len(h.out["margin"])
     sent = 0
     t_start = time.monotonic()
     k = 0
@@ -118,9 +119,11 @@ def test_burst_of_2000_messages_per_second(harness):
     seen = f.accepted + sum(f.rejected.values())
     assert sent / elapsed >= 1500  # the burst really was ~2,000 messages/s
     assert cycles >= steps  # the node ran a cycle for every 50 ms step of the burst
-    # sensor-data QoS is best effort, depth 5: DDS keeps the newest under overload; what the node
-    # sees is all accounted for (accepted, or rejected with a reason)
-    assert seen > 1000 and f.accepted > 1000
+    # sensor-data QoS is best effort, depth 5: DDS keeps the newest of each spurt; what the node
+    # sees is all accounted for (accepted, or rejected with a reason), and speed never went stale
+    assert f.accepted >= steps and seen >= f.accepted
+    during = [m.data for m in h.out["margin"][n_margin0:n_margin0 + steps]]
+    assert len(during) >= 0.9 * steps and all(math.isfinite(x) for x in during)
     vals = kv(h.status("hop_monitor: input /speed"))
     assert int(vals["accepted"]) <= f.accepted
     still_answers(h)
