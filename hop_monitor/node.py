@@ -62,6 +62,14 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
+def _sensor_qos() -> dict[str, Any]:
+    """Sensor-data QoS (best effort, keep last 5, volatile), overridable per topic, as a fresh object."""
+    base = qos_profile_sensor_data
+    profile = QoSProfile(history=base.history, depth=base.depth, reliability=base.reliability,
+                         durability=base.durability)
+    return {"qos_profile": profile, "qos_overriding_options": QoSOverridingOptions.with_default_policies()}
+
+
 def _stamp_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -90,23 +98,23 @@ class HopMonitorNode(Node):
         self.monitor = Monitor(self.truck, MonitorSettings.from_params(params))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        # ---- inputs
-        sensor = dict(qos_profile=qos_profile_sensor_data,
-                      qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        # ---- inputs: each subscription gets its own profile object, because rclpy applies
+        # qos_overrides.* in place (a shared qos_profile_sensor_data would carry one topic's
+        # override to the others, and to the whole process)
         speed_type = params["input.speed_type"]
         if speed_type == "odometry":
             self.create_subscription(Odometry, "speed", lambda m: self._feed_stamped(
-                "speed", m.header.stamp, m.twist.twist.linear.x), **sensor)
+                "speed", m.header.stamp, m.twist.twist.linear.x), **_sensor_qos())
         elif speed_type == "twist_stamped":
             self.create_subscription(TwistStamped, "speed", lambda m: self._feed_stamped(
-                "speed", m.header.stamp, m.twist.linear.x), **sensor)
+                "speed", m.header.stamp, m.twist.linear.x), **_sensor_qos())
         else:
-            self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **sensor)
+            self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **_sensor_qos())
         grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
         self.create_subscription(Float64, "grade", lambda m: self._feed_now(
-            "grade", grade_to_rad(m.data, grade_unit)), **sensor)
+            "grade", grade_to_rad(m.data, grade_unit)), **_sensor_qos())
         self.create_subscription(Float64, "payload", lambda m: self._feed_now(
-            "payload", payload_to_kg(m.data, payload_unit)), **sensor)
+            "payload", payload_to_kg(m.data, payload_unit)), **_sensor_qos())
 
         # ---- outputs
         self.pub_margin = self.create_publisher(Float64, "~/margin", OUTPUT_QOS)

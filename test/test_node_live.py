@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 
 from hop_monitor.monitor import MonitorSettings
 from hop_monitor.node import VERDICT_QOS
@@ -188,3 +189,37 @@ def test_backward_clock_jump_resets(harness):
     h.settle()
     assert kv(h.status())["clock_resets"] == "1"
     assert h.out["verdict"][-1].data == "POTENTIALLY_UNSTABLE"
+
+
+def test_input_qos_override_is_applied():
+    """qos_overrides./speed.subscription.reliability:=reliable: a best-effort publisher no longer matches."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from hop_monitor.node import HopMonitorNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = HopMonitorNode(context=ctx, parameter_overrides=[
+        Parameter("qos_overrides./speed.subscription.reliability", value="reliable")])
+    drv = rclpy.create_node("qos_probe", context=ctx)
+    try:
+        sub = next(s for s in node.subscriptions if s.topic_name == "/speed")
+        assert sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        grade = next(s for s in node.subscriptions if s.topic_name == "/grade")
+        assert grade.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT  # others keep sensor-data QoS
+        best_effort = drv.create_publisher(Float64, "/speed", QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+        reliable = drv.create_publisher(Float64, "/speed", QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(drv)
+        deadline = time.monotonic() + 10
+        while reliable.get_subscription_count() == 0 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        assert reliable.get_subscription_count() == 1
+        assert best_effort.get_subscription_count() == 0  # incompatible with the overridden subscription
+        ex.shutdown()
+    finally:
+        drv.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
