@@ -257,3 +257,84 @@ def test_record_live_node_then_replay_gives_the_recorded_verdicts(tmp_path):
     assert topics["/speed"] > 1000 and topics["/hop_monitor/margin"] > 1500 and topics["/diagnostics"] > 50
     live = [m.data for m in recorded(out, "/hop_monitor/verdict") if m.data != "STALE"]
     assert rle(live) == [v for v in replay(out).verdict_sequence() if v != "STALE"] == ["STABLE", "POTENTIALLY_UNSTABLE"]
+
+
+def test_replay_stamped_speed_uses_header_stamps(tmp_path):
+    """geometry_msgs/TwistStamped speed (header stamps 40 ms before the bag time) replays like Float64."""
+    plain = tmp_path / "plain"
+    stamped = tmp_path / "stamped"
+    write_synth(plain, "steep_loaded_descent", duration_s=20)
+    TS = TYPESTORE.types["geometry_msgs/msg/TwistStamped"]
+    Header, Time, Twist, Vec = (TYPESTORE.types[t] for t in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time",
+                                                             "geometry_msgs/msg/Twist", "geometry_msgs/msg/Vector3"))
+    with open_writer(stamped, "mcap") as w:
+        conns = {}
+        for c, t_ns, raw in _messages(plain):
+            if c.topic not in conns:
+                mt = "geometry_msgs/msg/TwistStamped" if c.topic == "/speed" else c.msgtype
+                conns[c.topic] = w.add_connection(c.topic, mt, typestore=TYPESTORE)
+            if c.topic == "/speed":
+                v = TYPESTORE.deserialize_cdr(raw, c.msgtype).data
+                st = t_ns - 40_000_000
+                msg = TS(header=Header(stamp=Time(sec=st // 10**9, nanosec=st % 10**9), frame_id="base_link"),
+                         twist=Twist(linear=Vec(x=v, y=0.0, z=0.0), angular=Vec(x=0.0, y=0.0, z=0.0)))
+                raw = TYPESTORE.serialize_cdr(msg, "geometry_msgs/msg/TwistStamped")
+            w.write(conns[c.topic], t_ns, raw)
+    with pytest.raises(BagError, match="has type geometry_msgs/msg/TwistStamped"):
+        replay(stamped)  # default input.speed_type is float64
+    a = replay(plain)
+    b = replay(stamped, overrides={"input.speed_type": "twist_stamped"})
+    assert b.verdict_sequence() == a.verdict_sequence()
+    assert b.results[-1].margin == pytest.approx(a.results[-1].margin, abs=1e-4)
+    assert b.results[-1].margin != a.results[-1].margin  # the header stamps really were used
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_looped_play_resets_the_live_node(tmp_path):
+    """`play --loop` sends /clock back at every loop: the node resets filters and hysteresis each time."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from hop_monitor.node import OUTPUT_QOS
+
+    bag = tmp_path / "short"
+    write_synth(bag, "steep_loaded_descent", duration_s=8)
+    env = dict(os.environ)
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
+                             "-p", "monitor.diagnostics_period_s:=0.5"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    sub = rclpy.create_node("reset_listener", context=ctx)
+    resets: list[int] = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == "hop_monitor: power hop":
+                resets.append(int({kv.key: kv.value for kv in st.values}.get("clock_resets", 0)))
+    sub.create_subscription(DiagnosticArray, "/diagnostics", on_diag, OUTPUT_QOS)
+    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    ex.add_node(sub)
+    player = None
+    try:
+        deadline = time.monotonic() + 30
+        while sub.count_publishers("/diagnostics") == 0:
+            assert time.monotonic() < deadline and node.poll() is None
+            ex.spin_once(timeout_sec=0.05)
+        player = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(bag), "--rate", "4", "--loop"],
+                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60
+        while not (resets and max(resets) >= 2):
+            assert time.monotonic() < deadline, f"no resets seen: {resets[-5:]}"
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        if player:
+            player.send_signal(signal.SIGINT)
+            player.wait(timeout=10)
+        node.send_signal(signal.SIGINT)
+        node.wait(timeout=15)
+        ex.shutdown()
+        sub.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert max(resets) >= 2  # one per loop

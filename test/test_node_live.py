@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 
 from hop_monitor.monitor import MonitorSettings
@@ -223,3 +224,27 @@ def test_input_qos_override_is_applied():
         drv.destroy_node()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("harness", [dict(overrides={"input.speed_type": "odometry", "input.grade_unit": "degrees",
+                                                     "input.payload_unit": "kg"},
+                                          inputs={"grade": "/grade", "payload": "/payload"})], indirect=True)
+def test_odometry_speed_degrees_and_kg_inputs(harness):
+    """Other input types and units give the margin of the same operating point in default units."""
+    from nav_msgs.msg import Odometry
+
+    from hop_monitor.ros_demo import time_msg
+    h = harness
+    pub = h.drv.create_publisher(Odometry, "/speed", qos_profile_sensor_data)
+    h.wait_for(lambda: pub.get_subscription_count() > 0, what="odometry subscription")
+    grade_deg = math.degrees(math.atan(-0.10))  # -10 %
+    for _ in range(30):
+        m = Odometry()
+        m.header.stamp = time_msg(h.t + 0.05)
+        m.twist.twist.linear.x = 11.1
+        pub.publish(m)
+        h.step(None, grade_deg, 227_000.0)
+    h.settle()
+    v = core_margin({}, 11.1, -10.0, 227.0)
+    assert h.out["margin"][-1].data == pytest.approx(float(v.margin), rel=1e-9)
+    assert h.out["verdict"][-1].data == "POTENTIALLY_UNSTABLE"
