@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["quintic", "classify_one", "classify_batch", "worst_zeta", "hurwitz", "rotated_product"]
+__all__ = ["quintic", "classify_one", "classify_batch", "worst_zeta", "cos_table"]
 
 
 @njit(cache=True, inline="always")
@@ -45,51 +45,6 @@ def quintic(m, I, C, K):
     a1 = C11 * x0 + K11 * x1 - (C12 * y0 + K12 * y1)
     a0 = K11 * x0 - K12 * y0
     return a0, a1, a2, a3, a4, a5
-
-
-@njit(cache=True)
-def hurwitz(c, n, work):
-    """True when the real polynomial sum_k c[k] s^k (degree n, c[n] > 0) has all roots in Re s < 0.
-
-    Routh array, two rows at a time; ``work`` is scratch of shape (2, n // 2 + 2).
-    """
-    for k in range(n + 1):
-        if not c[k] > 0.0:  # necessary condition (also catches NaN)
-            return False
-    top = work[0]
-    bot = work[1]
-    w = n // 2 + 1  # entries in the first row
-    for j in range(w + 1):
-        top[j] = c[n - 2 * j] if n - 2 * j >= 0 else 0.0
-        bot[j] = c[n - 1 - 2 * j] if n - 1 - 2 * j >= 0 else 0.0
-    # row k of the array has (n - k) // 2 + 1 entries; the first column must stay positive
-    for k in range(2, n + 1):
-        b0 = bot[0]
-        if not b0 > 0.0:
-            return False
-        ratio = top[0] / b0
-        width = (n - k) // 2 + 1
-        for j in range(width):
-            nxt = top[j + 1] - ratio * bot[j + 1]
-            top[j] = bot[j]
-            bot[j] = nxt
-        top[width] = bot[width]
-        bot[width] = 0.0
-    return bot[0] > 0.0
-
-
-@njit(cache=True, inline="always")
-def rotated_product(b, cos_k, out):
-    """r_n = sum_{i+j=n} b_i b_j cos((i-j) phi), n = 0..10; cos_k[d] = cos(d phi)."""
-    for n in range(11):
-        acc = 0.0
-        lo = max(0, n - 5)
-        hi = min(5, n)
-        for i in range(lo, hi + 1):
-            j = n - i
-            d = i - j if i >= j else j - i
-            acc += b[i] * b[j] * cos_k[d]
-        out[n] = acc
 
 
 def _routh_source(n: int, name: str) -> str:
@@ -142,8 +97,8 @@ _rotated = njit(cache=False, inline="always")(_ns["_rotated"])
 
 
 @njit(cache=True)
-def classify_one(m, I, C, K, cos_k, b, r, work):
-    """Class of one case (0 stable, 1 potentially unstable, 2 unstable); b, r, work: unused scratch."""
+def classify_one(m, I, C, K, cos_k):
+    """Class of one case (0 stable, 1 potentially unstable, 2 unstable)."""
     a0, a1, a2, a3, a4, a5 = quintic(m, I, C, K)
     if not a0 > 0.0:  # a real root at or right of 0
         return 2
@@ -166,11 +121,8 @@ def cos_table(zeta_sm: float) -> np.ndarray:
 
 @njit(cache=True)
 def _classify_batch(m, I, C, K, cos_k, out):
-    b = np.empty(6)
-    r = np.empty(11)
-    work = np.empty((2, 8))
     for k in range(m.shape[0]):
-        out[k] = classify_one(m[k], I[k], C[k], K[k], cos_k, b, r, work)
+        out[k] = classify_one(m[k], I[k], C[k], K[k], cos_k)
 
 
 def classify_batch(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.ndarray, zeta_sm: float) -> np.ndarray:

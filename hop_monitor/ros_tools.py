@@ -14,7 +14,7 @@ from typing import Sequence
 
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.rosbag2 import Writer  # noqa: F401  (type of open_writer's result)
+from rosbags.rosbag2 import Writer
 from rosgraph_msgs.msg import Clock
 
 from .bags import OUTPUT_TOPICS, TYPESTORE, _open, _prepare_out, latched_qos, open_writer, reliable_qos, sensor_qos

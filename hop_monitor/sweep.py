@@ -148,9 +148,6 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
     classes[local flat index] = class, when ``classes`` is not empty (cross-checks).
     """
     keep = classes.shape[0] > 0
-    b = np.empty(6)
-    r = np.empty(11)
-    work = np.empty((2, 8))
     C = np.empty(9)
     K = np.empty(9)
     nI, nkf, nkr, ncf, ncr = I_axis.shape[0], kf_axis.shape[0], kr_axis.shape[0], cf_axis.shape[0], cr_axis.shape[0]
@@ -189,7 +186,7 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
                         for v in range(ncr):
                             for e in range(9):
                                 C[e] = C0[o, e] + cf_axis[u] * Cf[o, e] + cr_axis[v] * Cr[o, e]
-                            c = classify_one(m, I, C, K, cos_k, b, r, work)
+                            c = classify_one(m, I, C, K, cos_k)
                             counts[c] += 1
                             hist[0, ir, c] += 1
                             hist[1, ih, c] += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -192,51 +193,63 @@ def test_every_bad_bag_gets_one_line_and_exit_2(tmp_path):
         assert "Traceback" not in out.stderr
 
 
-# ---------------------------------------------------------------- live == offline
-@pytest.mark.ros
-@pytest.mark.slow
-def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
-    """hop_monitor_node (own process, sim time, worn-tyre truck) fed by `hop-monitor play --rate 10`."""
+@contextlib.contextmanager
+def live_node(node_args, topic, msgtype, callback, qos):
+    """hop_monitor_node in its own process (sim time) and a listener on ``topic``; yields spin(seconds or
+    until a condition). Tears everything down."""
     import rclpy
-    from std_msgs.msg import String
 
-    from hop_monitor.node import VERDICT_QOS
-
-    bag = BAGS / "synth/unstable"
-    env = dict(os.environ)
-    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "--params-file", str(WORN),
-                             "-p", "use_sim_time:=true"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
+                             *node_args], env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    sub = rclpy.create_node("verdict_listener", context=ctx)
-    got: list[str] = []
-    sub.create_subscription(String, "/hop_monitor/verdict", lambda m: got.append(m.data), VERDICT_QOS)
+    sub = rclpy.create_node("test_listener", context=ctx)
+    sub.create_subscription(msgtype, topic, callback, qos)
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(sub)
-    player = None
+
+    def spin_until(cond, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline and node.poll() is None, f"timed out waiting for {what}"
+            ex.spin_once(timeout_sec=0.05)
     try:
-        deadline = time.monotonic() + 30
-        while sub.count_publishers("/hop_monitor/verdict") == 0:
-            assert time.monotonic() < deadline and node.poll() is None, "node did not start"
-            ex.spin_once(timeout_sec=0.05)
-        player = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(bag), "--rate", "10"], env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        deadline = time.monotonic() + 120
-        while player.poll() is None:
-            assert time.monotonic() < deadline, "play did not finish"
-            ex.spin_once(timeout_sec=0.05)
-        assert player.returncode == 0, player.stderr.read().decode()
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+        spin_until(lambda: sub.count_publishers(topic) > 0, 30, "the node to start")
+        yield spin_until
     finally:
-        if player and player.poll() is None:
-            player.kill()
         node.send_signal(signal.SIGINT)
         node.wait(timeout=15)
         ex.shutdown()
         sub.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def play_process(bag, *args):
+    return subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(bag), *args], env=dict(os.environ),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+# ---------------------------------------------------------------- live == offline
+@pytest.mark.ros
+@pytest.mark.slow
+def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
+    """hop_monitor_node (own process, sim time, worn-tyre truck) fed by `hop-monitor play --rate 10`."""
+    from std_msgs.msg import String
+
+    from hop_monitor.node import VERDICT_QOS
+
+    got: list[str] = []
+    with live_node(["--params-file", str(WORN)], "/hop_monitor/verdict", String, lambda m: got.append(m.data),
+                   VERDICT_QOS) as spin_until:
+        player = play_process(BAGS / "synth/unstable", "--rate", "10")
+        try:
+            spin_until(lambda: player.poll() is not None, 120, "play to finish")
+            assert player.returncode == 0, player.stderr.read().decode()
+            end = time.monotonic() + 1.0
+            spin_until(lambda: time.monotonic() > end, 5, "the last verdicts")
+        finally:
+            if player.poll() is None:
+                player.kill()
     live = [v for v in rle(got) if v != "STALE"]
     offline = [v for v in replayed("synth/unstable").verdict_sequence() if v != "STALE"]
     assert live == offline, (got, offline)
@@ -293,48 +306,24 @@ def test_replay_stamped_speed_uses_header_stamps(tmp_path):
 @pytest.mark.slow
 def test_looped_play_resets_the_live_node(tmp_path):
     """`play --loop` sends /clock back at every loop: the node resets filters and hysteresis each time."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
 
     from hop_monitor.node import OUTPUT_QOS
 
     bag = tmp_path / "short"
     write_synth(bag, "steep_loaded_descent", duration_s=8)
-    env = dict(os.environ)
-    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
-                             "-p", "monitor.diagnostics_period_s:=0.5"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    sub = rclpy.create_node("reset_listener", context=ctx)
     resets: list[int] = []
 
     def on_diag(msg):
         for st in msg.status:
             if st.name == "hop_monitor: power hop":
                 resets.append(int({kv.key: kv.value for kv in st.values}.get("clock_resets", 0)))
-    sub.create_subscription(DiagnosticArray, "/diagnostics", on_diag, OUTPUT_QOS)
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    ex.add_node(sub)
-    player = None
-    try:
-        deadline = time.monotonic() + 30
-        while sub.count_publishers("/diagnostics") == 0:
-            assert time.monotonic() < deadline and node.poll() is None
-            ex.spin_once(timeout_sec=0.05)
-        player = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(bag), "--rate", "4", "--loop"],
-                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 60
-        while not (resets and max(resets) >= 2):
-            assert time.monotonic() < deadline, f"no resets seen: {resets[-5:]}"
-            ex.spin_once(timeout_sec=0.05)
-    finally:
-        if player:
+    with live_node(["-p", "monitor.diagnostics_period_s:=0.5"], "/diagnostics", DiagnosticArray, on_diag,
+                   OUTPUT_QOS) as spin_until:
+        player = play_process(bag, "--rate", "4", "--loop")
+        try:
+            spin_until(lambda: resets and max(resets) >= 2, 60, f"resets (seen {resets[-5:]})")
+        finally:
             player.send_signal(signal.SIGINT)
             player.wait(timeout=10)
-        node.send_signal(signal.SIGINT)
-        node.wait(timeout=15)
-        ex.shutdown()
-        sub.destroy_node()
-        rclpy.try_shutdown(context=ctx)
     assert max(resets) >= 2  # one per loop
