@@ -1,4 +1,4 @@
-"""Input estimation: one filterpy Kalman filter per input (no ROS imports).
+"""Input estimation: one Kalman filter per input (no ROS imports), compiled with numba.
 
 Each ``InputFilter`` takes time-stamped raw measurements (seconds of message
 time) and keeps an estimate of the level (and, for speed, its rate). Inputs are
@@ -7,20 +7,33 @@ or duplicated samples are rejected and counted; samples whose innovation is
 beyond ``gate_sigma`` are gated out as outliers, unless a run of them all on
 one side says the signal really stepped (payload loading/dumping), in which
 case the filter re-starts at the new level.
+
+The filter equations are filterpy's ``KalmanFilter`` (predict ``x = F x``,
+``P = F P F' + Q``; update with the Joseph form), written out for the 1- and
+2-state models so one update costs well under a microsecond instead of
+filterpy's ~28 us. The node calls ``feed`` per message; the offline replay runs
+``run_filters`` over a whole bag; both execute the same compiled functions, so
+their estimates agree to the last bit. filterpy itself is the test oracle
+(``test/test_estimator.py``).
 """
 
 from __future__ import annotations
 
 import math
-from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
+from numba import njit
 
-__all__ = ["FilterConfig", "InputFilter", "Sample", "SPEED", "GRADE", "PAYLOAD", "REJECT_REASONS"]
+__all__ = ["FilterConfig", "InputFilter", "Sample", "SPEED", "GRADE", "PAYLOAD", "REJECT_REASONS",
+           "run_filters", "SAMPLE_FIELDS", "COUNT_FIELDS"]
 
 REJECT_REASONS = ("non_finite", "out_of_range", "out_of_order", "duplicate", "outlier", "future_stamp")
+COUNT_FIELDS = ("accepted", "steps") + REJECT_REASONS  # the int64 counters of one filter, in order
+SAMPLE_FIELDS = ("value", "rate", "std", "age_s", "arrival_rate_hz")  # what ``sample`` gives, in order
+FUTURE_TOLERANCE_S = 0.5  # a stamp further ahead of the receive time than this is rejected
+ARRIVALS = 50  # accepted stamps kept for the arrival-rate estimate
+MAX_STEP_COUNT = 16
 
 
 @dataclass(frozen=True)
@@ -39,6 +52,14 @@ class FilterConfig:
     step_count: int = 8
     max_gap_s: float = 5.0  # a longer gap re-starts the filter at the next sample
 
+    def as_array(self, hi: float | None = None) -> np.ndarray:
+        """The compiled functions' view (layout ``_C_*``)."""
+        if not 1 <= self.step_count <= MAX_STEP_COUNT:
+            raise ValueError(f"step_count {self.step_count} outside 1..{MAX_STEP_COUNT}")
+        return np.array([self.meas_std, self.process_std, self.lo, self.hi if hi is None else hi,
+                         float(self.with_rate), self.gate_sigma, self.step_sigma, float(self.step_count),
+                         self.max_gap_s])
+
 
 SPEED = FilterConfig("speed", "m/s", meas_std=0.15, process_std=0.6, lo=-1.0, hi=60.0, with_rate=True,
                      step_count=6)
@@ -55,113 +76,228 @@ class Sample:
     rate: float
     std: float
     age_s: float
+    arrival_rate_hz: float = 0.0  # accepted samples per second over the last ARRIVALS
+
+
+# config array layout
+_C_MEAS, _C_PROC, _C_LO, _C_HI, _C_RATE, _C_GATE, _C_STEP_SIGMA, _C_STEP_COUNT, _C_MAX_GAP = range(9)
+# state array layout: flags and times, the estimate, the step-detection ring, the arrival ring
+(_S_INIT, _S_X0, _S_X1, _S_P00, _S_P01, _S_P11, _S_T_LAST, _S_T_ACCEPT, _S_Z_LAST, _S_N_RECENT, _S_RECENT_HEAD,
+ _S_N_ARR, _S_ARR_HEAD) = range(13)
+_S_RECENT_Z = 13
+_S_RECENT_NU = _S_RECENT_Z + MAX_STEP_COUNT
+_S_ARR = _S_RECENT_NU + MAX_STEP_COUNT
+STATE_SIZE = _S_ARR + ARRIVALS
+# counter indices (COUNT_FIELDS)
+_N_ACCEPTED, _N_STEPS = 0, 1
+ACCEPTED = -1  # ``feed`` return code of an accepted sample; otherwise the REJECT_REASONS index
+_R_NON_FINITE, _R_OUT_OF_RANGE, _R_OUT_OF_ORDER, _R_DUPLICATE, _R_OUTLIER, _R_FUTURE = range(6)
+
+
+@njit(cache=True)
+def _reset(st):
+    st[:] = 0.0
+
+
+@njit(cache=True)
+def _start(st, cfg, t, z):
+    """(Re)start at level z: level variance = measurement variance, rate unknown (5 process std)."""
+    st[_S_INIT] = 1.0
+    st[_S_X0], st[_S_X1] = z, 0.0
+    st[_S_P00], st[_S_P01] = cfg[_C_MEAS] ** 2, 0.0
+    st[_S_P11] = (5.0 * cfg[_C_PROC]) ** 2 if cfg[_C_RATE] > 0.0 else 0.0
+    st[_S_T_LAST] = st[_S_T_ACCEPT] = t
+    st[_S_Z_LAST] = z
+    st[_S_N_RECENT] = st[_S_RECENT_HEAD] = 0.0
+
+
+@njit(cache=True)
+def _predicted_p00(st, cfg, dt):
+    """P[0,0] of F P F' + Q after dt (filterpy Q_discrete_white_noise(2, dt, q) with a rate)."""
+    q = cfg[_C_PROC] ** 2
+    if cfg[_C_RATE] > 0.0:
+        return st[_S_P00] + 2.0 * dt * st[_S_P01] + dt * dt * st[_S_P11] + q * 0.25 * dt**4
+    return st[_S_P00] + q * dt
+
+
+@njit(cache=True)
+def _predict(st, cfg, dt):
+    """x = F x, P = F P F' + Q; F = [[1, dt], [0, 1]] and Q = q [[dt^4/4, dt^3/2], [dt^3/2, dt^2]]
+    with a rate, else F = 1 and Q = q dt (random walk)."""
+    q = cfg[_C_PROC] ** 2
+    p00 = _predicted_p00(st, cfg, dt)
+    if cfg[_C_RATE] > 0.0:
+        st[_S_X0] += dt * st[_S_X1]
+        st[_S_P01] = st[_S_P01] + dt * st[_S_P11] + q * 0.5 * dt**3
+        st[_S_P11] = st[_S_P11] + q * dt * dt
+    st[_S_P00] = p00
+
+
+@njit(cache=True)
+def _correct(st, cfg, z):
+    """Update with H = [1, 0]: K = P H' / S, x += K y, Joseph form P = (I-KH) P (I-KH)' + K R K'."""
+    r = cfg[_C_MEAS] ** 2
+    p00, p01, p11 = st[_S_P00], st[_S_P01], st[_S_P11]
+    s = p00 + r
+    k0, k1 = p00 / s, p01 / s
+    y = z - st[_S_X0]
+    st[_S_X0] += k0 * y
+    st[_S_P00] = (1.0 - k0) * p00 * (1.0 - k0) + k0 * r * k0
+    if cfg[_C_RATE] > 0.0:
+        st[_S_X1] += k1 * y
+        st[_S_P01] = -(1.0 - k0) * p00 * k1 + (1.0 - k0) * p01 + k0 * r * k1
+        st[_S_P11] = (k1 * p00 - p01) * k1 - k1 * p01 + p11 + k1 * r * k1
+
+
+@njit(cache=True)
+def _stepped(st, cfg):
+    """The last step_count normalised innovations all beyond step_sigma, one sign."""
+    n = int(cfg[_C_STEP_COUNT])
+    if int(st[_S_N_RECENT]) < n:
+        return False
+    s = cfg[_C_STEP_SIGMA]
+    up = down = True
+    for i in range(n):
+        nu = st[_S_RECENT_NU + i]
+        up = up and nu > s
+        down = down and nu < -s
+    return up or down
+
+
+@njit(cache=True)
+def _median_recent(st, cfg):
+    n = int(cfg[_C_STEP_COUNT])
+    z = np.sort(st[_S_RECENT_Z:_S_RECENT_Z + n].copy())
+    return z[n // 2] if n % 2 else (z[n // 2 - 1] + z[n // 2]) / 2.0
+
+
+@njit(cache=True)
+def _accept(st, cnt, t):
+    cnt[_N_ACCEPTED] += 1
+    k = int(st[_S_ARR_HEAD])
+    st[_S_ARR + k] = t
+    st[_S_ARR_HEAD] = (k + 1) % ARRIVALS
+    st[_S_N_ARR] = min(st[_S_N_ARR] + 1.0, float(ARRIVALS))
+    return ACCEPTED
+
+
+@njit(cache=True)
+def feed(st, cfg, cnt, t, z, now):
+    """One raw sample z at message time t (s), received at ``now`` (NaN: no future check).
+    Returns ACCEPTED or the REJECT_REASONS index; counts it in ``cnt``."""
+    reason = -2
+    if math.isfinite(now) and math.isfinite(t) and t > now + FUTURE_TOLERANCE_S:
+        reason = _R_FUTURE
+    elif not (math.isfinite(z) and math.isfinite(t)):
+        reason = _R_NON_FINITE
+    elif not (cfg[_C_LO] <= z <= cfg[_C_HI]):
+        reason = _R_OUT_OF_RANGE
+    elif st[_S_INIT] > 0.0 and t < st[_S_T_LAST]:
+        reason = _R_OUT_OF_ORDER
+    elif st[_S_INIT] > 0.0 and t == st[_S_T_LAST] and z == st[_S_Z_LAST]:
+        reason = _R_DUPLICATE
+    if reason >= 0:
+        cnt[2 + reason] += 1
+        return reason
+    if st[_S_INIT] == 0.0 or t - st[_S_T_LAST] > cfg[_C_MAX_GAP]:
+        _start(st, cfg, t, z)
+        return _accept(st, cnt, t)
+    _predict(st, cfg, t - st[_S_T_LAST])
+    nu = (z - st[_S_X0]) / math.sqrt(st[_S_P00] + cfg[_C_MEAS] ** 2)  # normalised innovation
+    n = int(cfg[_C_STEP_COUNT])
+    k = int(st[_S_RECENT_HEAD])
+    st[_S_RECENT_Z + k], st[_S_RECENT_NU + k] = z, nu
+    st[_S_RECENT_HEAD] = (k + 1) % n
+    st[_S_N_RECENT] = min(st[_S_N_RECENT] + 1.0, float(n))
+    st[_S_T_LAST] = t
+    if _stepped(st, cfg):
+        # a real step (loading, dumping): restart at the level of the run
+        _start(st, cfg, t, _median_recent(st, cfg))
+        cnt[_N_STEPS] += 1
+        return _accept(st, cnt, t)
+    if abs(nu) > cfg[_C_GATE]:
+        cnt[2 + _R_OUTLIER] += 1
+        return _R_OUTLIER
+    _correct(st, cfg, z)
+    st[_S_Z_LAST], st[_S_T_ACCEPT] = z, t
+    return _accept(st, cnt, t)
+
+
+@njit(cache=True)
+def sample(st, cfg, now, out):
+    """Estimate at ``now`` into out (SAMPLE_FIELDS), predicted forward from the last sample.
+    False (out untouched) before any accepted sample."""
+    if st[_S_INIT] == 0.0:
+        return False
+    dt = max(0.0, now - st[_S_T_LAST])
+    rate = st[_S_X1] if cfg[_C_RATE] > 0.0 else 0.0
+    out[0] = st[_S_X0] + rate * dt
+    out[1] = rate
+    out[2] = math.sqrt(max(_predicted_p00(st, cfg, dt), 0.0))
+    out[3] = now - st[_S_T_ACCEPT]
+    n = int(st[_S_N_ARR])
+    first = st[_S_ARR + (int(st[_S_ARR_HEAD]) - n) % ARRIVALS]
+    last = st[_S_ARR + (int(st[_S_ARR_HEAD]) - 1) % ARRIVALS]
+    out[4] = (n - 1) / (last - first) if n > 1 and last > first else 0.0
+    return True
+
+
+@njit(cache=True)
+def run_filters(states, cfgs, counts, which, stamp_s, value, receive_s, tick_s, tick_end, samples, have, snap):
+    """The offline replay's estimation pass: messages (time-ordered; ``which`` = input index) fed
+    with ``feed`` until each tick's ``tick_end`` index, then every input sampled at the tick.
+
+    Writes samples[tick, input, SAMPLE_FIELDS], have[tick, input] and the counters snap[tick, input, :]."""
+    k = 0
+    for c in range(tick_s.shape[0]):
+        while k < tick_end[c]:
+            i = which[k]
+            feed(states[i], cfgs[i], counts[i], stamp_s[k], value[k], receive_s[k])
+            k += 1
+        for i in range(states.shape[0]):
+            have[c, i] = sample(states[i], cfgs[i], tick_s[c], samples[c, i])
+            snap[c, i, :] = counts[i]
 
 
 class InputFilter:
-    """Screened, gated Kalman filter for one scalar input."""
+    """Screened, gated Kalman filter for one scalar input (state in numpy arrays)."""
 
     def __init__(self, cfg: FilterConfig, *, hi: float | None = None) -> None:
         self.cfg = cfg
         self.hi = cfg.hi if hi is None else hi
-        self.rejected: Counter[str] = Counter({r: 0 for r in REJECT_REASONS})
-        self.accepted = 0
-        self.steps = 0
-        self.reset()
+        self.params = cfg.as_array(self.hi)
+        self.state = np.zeros(STATE_SIZE)
+        self.counts = np.zeros(len(COUNT_FIELDS), dtype=np.int64)
+        self._out = np.zeros(len(SAMPLE_FIELDS))
 
-    # ------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget everything but the counters (a backward clock jump, a long gap)."""
-        dim = 2 if self.cfg.with_rate else 1
-        self.kf = KalmanFilter(dim_x=dim, dim_z=1)
-        self.kf.H = np.eye(1, dim)
-        self.kf.R = np.array([[self.cfg.meas_std**2]])
-        self.t_last: float | None = None  # time the state is predicted to
-        self.t_accept: float | None = None  # time of the last accepted sample (for age)
-        self.z_last: float | None = None
-        self._recent: deque[tuple[float, float]] = deque(maxlen=self.cfg.step_count)  # (z, normalised innovation)
+        """Forget everything but the counters (a backward clock jump, a looped bag)."""
+        _reset(self.state)
 
     @property
     def initialised(self) -> bool:
-        return self.t_last is not None
+        return bool(self.state[_S_INIT])
 
-    def _start(self, t: float, z: float) -> None:
-        self.kf.x = np.zeros((self.kf.dim_x, 1))
-        self.kf.x[0, 0] = z
-        P = np.zeros((self.kf.dim_x, self.kf.dim_x))
-        P[0, 0] = self.cfg.meas_std**2
-        if self.cfg.with_rate:
-            P[1, 1] = (5.0 * self.cfg.process_std) ** 2  # rate unknown at start
-        self.kf.P = P
-        self.t_last, self.t_accept, self.z_last = t, t, z
-        self._recent.clear()
+    @property
+    def accepted(self) -> int:
+        return int(self.counts[_N_ACCEPTED])
 
-    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        q = self.cfg.process_std**2
-        if self.cfg.with_rate:
-            F = np.array([[1.0, dt], [0.0, 1.0]])
-            # filterpy's Q_discrete_white_noise(dim=2, dt, q), in closed form (it is 30x faster)
-            Q = q * np.array([[0.25 * dt**4, 0.5 * dt**3], [0.5 * dt**3, dt**2]])
-        else:
-            F = np.eye(1)
-            Q = np.array([[q * dt]])
-        return F, Q
+    @property
+    def steps(self) -> int:
+        return int(self.counts[_N_STEPS])
 
-    # ------------------------------------------------------------ input
-    def update(self, t: float, z: float) -> str | None:
-        """Feed one raw sample at message time ``t`` (s). Returns the reject reason or None."""
-        if not (math.isfinite(z) and math.isfinite(t)):
-            return self._reject("non_finite")
-        if not self.cfg.lo <= z <= self.hi:
-            return self._reject("out_of_range")
-        if self.t_last is not None:
-            if t < self.t_last:
-                return self._reject("out_of_order")
-            if t == self.t_last and z == self.z_last:
-                return self._reject("duplicate")
-        if self.t_last is None or t - self.t_last > self.cfg.max_gap_s:
-            self._start(t, z)
-            self.accepted += 1
-            return None
-        F, Q = self._transition(t - self.t_last)
-        self.kf.predict(F=F, Q=Q)
-        S = float(self.kf.P[0, 0] + self.kf.R[0, 0])
-        nu = (z - float(self.kf.x[0, 0])) / math.sqrt(S)  # normalised innovation
-        self._recent.append((z, nu))
-        self.t_last = t
-        if self._stepped():
-            # a real step (loading, dumping): restart at the level of the run
-            self._start(t, float(np.median([r[0] for r in self._recent])))
-            self.steps += 1
-            self.accepted += 1
-            return None
-        if abs(nu) > self.cfg.gate_sigma:
-            return self._reject("outlier")
-        self.kf.update(np.array([[z]]))
-        self.z_last, self.t_accept = z, t
-        self.accepted += 1
-        return None
+    @property
+    def rejected(self) -> dict[str, int]:
+        return {r: int(c) for r, c in zip(REJECT_REASONS, self.counts[2:])}
 
-    def _stepped(self) -> bool:
-        if len(self._recent) < self.cfg.step_count:
-            return False
-        nus = [r[1] for r in self._recent]
-        s = self.cfg.step_sigma
-        return all(n > s for n in nus) or all(n < -s for n in nus)
+    def update(self, t: float, z: float, now: float | None = None) -> str | None:
+        """Feed one raw sample at message time ``t`` (s), received at ``now`` (s; None: no future-stamp
+        check). Returns the reject reason or None."""
+        code = feed(self.state, self.params, self.counts, float(t), float(z), math.nan if now is None else float(now))
+        return None if code == ACCEPTED else REJECT_REASONS[code]
 
-    def _reject(self, reason: str) -> str:
-        self.rejected[reason] += 1
-        return reason
-
-    # ------------------------------------------------------------ output
     def sample(self, now: float) -> Sample | None:
         """Estimate at ``now`` (s), predicted forward from the last sample; None before any."""
-        if self.t_last is None:
+        if not sample(self.state, self.params, float(now), self._out):
             return None
-        dt = max(0.0, now - self.t_last)
-        x = self.kf.x[:, 0]
-        rate = float(x[1]) if self.cfg.with_rate else 0.0
-        level = float(x[0]) + rate * dt
-        F, Q = self._transition(dt)
-        P = F @ self.kf.P @ F.T + Q
-        return Sample(value=level, rate=rate, std=math.sqrt(max(float(P[0, 0]), 0.0)),
-                      age_s=now - (self.t_accept if self.t_accept is not None else self.t_last))
+        return Sample(*(float(x) for x in self._out))

@@ -8,7 +8,6 @@ in message-time order, so live and offline verdicts agree.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
@@ -27,7 +26,6 @@ __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus"
 INPUTS = ("speed", "grade", "payload")
 STATUS_NAME = "hop_monitor: power hop"
 MODE_FIELDS = ("sigma_per_s", "omega_rad_s", "zeta", "frequency_hz", "passive_zeta", "label")
-FUTURE_TOLERANCE_S = 0.5  # a stamp further ahead of the clock than this is rejected
 BACKWARD_JUMP_S = 0.5  # the clock going back more than this resets filters and hysteresis
 # Standstill band (m/s): below ENTER the truck counts as stopped until it passes EXIT, so a
 # noisy speed near zero does not flap between "standstill" and a verdict.
@@ -233,7 +231,6 @@ class Monitor:
             "payload": InputFilter(PAYLOAD, hi=1.5 * max(truck.payload_capacity_kg, 1.0)),
         }
         self.hysteresis = Hysteresis(settings.enter_cycles, settings.exit_cycles, settings.hysteresis)
-        self._arrivals: dict[str, deque[float]] = {n: deque(maxlen=50) for n in INPUTS}
         self.clock_resets = 0
         self.eigen_failures = 0
         self.cycles = 0
@@ -280,30 +277,20 @@ class Monitor:
         """Forget filter state and hysteresis (a backward clock jump, a looped bag)."""
         for f in self.filters.values():
             f.reset()
-        for a in self._arrivals.values():
-            a.clear()
         self.hysteresis.reset()
         self.standstill = False
 
     # ------------------------------------------------------------ inputs
     def feed(self, name: str, stamp_s: float, value: float, now_s: float | None = None) -> str | None:
         """One raw input in SI units (speed m/s, grade rad, payload kg). Returns a reject reason or None."""
-        f = self.filters[name]
-        if now_s is not None and math.isfinite(stamp_s) and stamp_s > now_s + FUTURE_TOLERANCE_S:
-            f.rejected["future_stamp"] += 1
-            return "future_stamp"
-        reason = f.update(stamp_s, value)
-        if reason is None:
-            self._arrivals[name].append(stamp_s)
-        return reason
+        return self.filters[name].update(stamp_s, value, now_s)
 
     def rejected_counts(self) -> dict[str, int]:
         return {f"{n}.{r}": c for n, f in self.filters.items() for r, c in f.rejected.items()}
 
     def _input_status(self, name: str, now: float, smp) -> InputStatus:
         f = self.filters[name]
-        arr = self._arrivals[name]
-        rate = (len(arr) - 1) / (arr[-1] - arr[0]) if len(arr) > 1 and arr[-1] > arr[0] else 0.0
+        rate = smp.arrival_rate_hz if smp else 0.0
         rejected = sum(f.rejected.values())
         values = {"age_s": _fmt(smp.age_s if smp else math.nan), "rate_hz": _fmt(rate, ".3g"),
                   "accepted": str(f.accepted), "rejected": str(rejected), "steps": str(f.steps)}

@@ -91,3 +91,90 @@ def test_reset_forgets_state_not_counters():
     f.update(0.0, 5.0)
     f.reset()
     assert f.sample(1.0) is None and f.rejected["non_finite"] == 1
+
+
+# ---------------------------------------------------------------- filterpy is the oracle
+def _filterpy_reference(cfg, t, z):
+    """The same screened filter built on filterpy.KalmanFilter (the estimator's first implementation):
+    the compiled filter must follow it."""
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    dim = 2 if cfg.with_rate else 1
+    kf = KalmanFilter(dim_x=dim, dim_z=1)
+    kf.H = np.eye(1, dim)
+    kf.R = np.array([[cfg.meas_std**2]])
+    out, t_last = [], None
+    for ti, zi in zip(t, z):
+        if t_last is None:
+            kf.x = np.zeros((dim, 1))
+            kf.x[0, 0] = zi
+            kf.P = np.diag([cfg.meas_std**2] + ([(5 * cfg.process_std) ** 2] if cfg.with_rate else []))
+        else:
+            dt = ti - t_last
+            if cfg.with_rate:
+                F, Q = np.array([[1.0, dt], [0.0, 1.0]]), Q_discrete_white_noise(2, dt, cfg.process_std**2)
+            else:
+                F, Q = np.eye(1), np.array([[cfg.process_std**2 * dt]])
+            kf.predict(F=F, Q=Q)
+            kf.update(np.array([[zi]]))
+        t_last = ti
+        out.append((kf.x[:, 0].copy(), kf.P.copy()))
+    return out
+
+
+@pytest.mark.parametrize("cfg", [SPEED, GRADE, PAYLOAD], ids=lambda c: c.name)
+def test_compiled_filter_follows_filterpy(cfg):
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.01, 0.1, 400))  # irregular sampling
+    z = (cfg.lo + cfg.hi) / 2 + 0.3 * cfg.meas_std * np.cumsum(rng.normal(size=t.size)) * 0.1 \
+        + rng.normal(0, cfg.meas_std, t.size)
+    ref = _filterpy_reference(cfg, t, z)
+    f = InputFilter(cfg)
+    for k, (ti, zi) in enumerate(zip(t, z)):
+        assert f.update(ti, zi) is None  # nothing gated: the reference has no gate
+        x, P = ref[k]
+        st = f.state
+        assert st[1] == pytest.approx(x[0], rel=1e-12, abs=1e-12 * cfg.meas_std)
+        assert st[3] == pytest.approx(P[0, 0], rel=1e-9)
+        if cfg.with_rate:
+            assert st[2] == pytest.approx(x[1], rel=1e-9, abs=1e-12)
+            assert st[4] == pytest.approx(P[0, 1], rel=1e-9)
+            assert st[5] == pytest.approx(P[1, 1], rel=1e-9)
+    assert f.accepted == t.size
+
+
+def test_replay_pass_is_the_per_message_filter_to_the_bit():
+    """run_filters (offline) and feed/sample per message (node) execute the same compiled code."""
+    from hop_monitor.estimator import COUNT_FIELDS, SAMPLE_FIELDS, STATE_SIZE, run_filters
+
+    rng = np.random.default_rng(5)
+    cfgs = [SPEED, GRADE, PAYLOAD]
+    n = 3000
+    which = rng.integers(0, 3, n).astype(np.int64)
+    recv = np.sort(rng.uniform(0, 60, n))
+    value = np.array([rng.normal(5, 0.2), rng.normal(0.05, 0.005), rng.normal(1e5, 5e3)])[which]
+    value[rng.random(n) < 0.02] = np.nan
+    value[rng.random(n) < 0.02] *= 40  # outliers / out of range
+    ticks = np.arange(0, 60, 0.05)
+    tick_end = np.searchsorted(recv, ticks, side="right")
+    states = np.zeros((3, STATE_SIZE))
+    counts = np.zeros((3, len(COUNT_FIELDS)), np.int64)
+    samples = np.zeros((ticks.size, 3, len(SAMPLE_FIELDS)))
+    have = np.zeros((ticks.size, 3), np.bool_)
+    snap = np.zeros((ticks.size, 3, len(COUNT_FIELDS)), np.int64)
+    run_filters(states, np.stack([c.as_array() for c in cfgs]), counts, which, recv, value, recv, ticks, tick_end,
+                samples, have, snap)
+    filters = [InputFilter(c) for c in cfgs]
+    k = 0
+    for c, tick in enumerate(ticks):
+        while k < tick_end[c]:
+            filters[which[k]].update(recv[k], value[k], recv[k])
+            k += 1
+        for i, f in enumerate(filters):
+            s = f.sample(tick)
+            assert have[c, i] == (s is not None)
+            if s is not None:
+                np.testing.assert_array_equal(samples[c, i], [s.value, s.rate, s.std, s.age_s, s.arrival_rate_hz])
+            np.testing.assert_array_equal(snap[c, i], f.counts)
+    assert sum(f.rejected["non_finite"] for f in filters) > 0 and sum(f.rejected["out_of_range"] for f in filters) > 0
