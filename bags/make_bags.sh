@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Regenerates every shipped bag (see bags/README.md). Run from the repo root: ./dev.sh run bags/make_bags.sh
+# With --expected-only, only the expected replay summaries (after a change to the model or estimator).
 set -euo pipefail
 cd "$(dirname "$0")"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 20 + $$ % 70 ))}"
+if [[ "${1:-}" != "--expected-only" ]]; then
 for s in haul_cycle steep_loaded_descent unstable sensor_dropout noisy_sensors; do
   hop-monitor synth "$s" --out "synth/$s" --storage mcap --seed 0 --rate-hz 10 --compress --overwrite
 done
@@ -11,6 +13,7 @@ hop-monitor synth haul_cycle --out synth/haul_cycle_sqlite3 --storage sqlite3 --
 # live node on the synthetic publisher, recorded through ROS (sim time, 10x)
 hop-monitor record --out live/steep_loaded_descent --scenario steep_loaded_descent --speedup 10 --compress --overwrite
 hop-monitor record --out live/unstable --scenario unstable --speedup 10 --compress --overwrite
+fi
 # expected summaries of the offline replay (test/test_bags.py compares against these)
 mkdir -p expected
 for b in synth/haul_cycle synth/haul_cycle_sqlite3 synth/steep_loaded_descent synth/sensor_dropout synth/noisy_sensors \

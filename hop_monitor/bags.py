@@ -7,7 +7,9 @@ ticking at ``monitor.rate_hz`` of message time, so offline and live verdicts agr
 from __future__ import annotations
 
 import csv
+import gc
 import json
+from contextlib import contextmanager
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,12 +23,13 @@ from rosbags.typesys import Stores, get_typestore
 from .errors import BagError, ConfigError
 from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
                       diagnostic_statuses, grade_to_rad, payload_to_kg)
+from .operating_point import grade_percent_to_rad
 from .scenarios import SCENARIOS, generate
 from .stability import StabilityClass
 from .truck import TruckDescription, load_truck
 
 __all__ = ["TYPESTORE", "INPUT_MSGTYPES", "OUTPUT_TOPICS", "write_synth", "read_inputs", "replay", "ReplayResult",
-           "write_replay_outputs", "open_writer", "sensor_qos", "reliable_qos", "latched_qos", "BAG_EPOCH_NS"]
+           "write_replay_outputs", "open_writer", "InputMessages", "sensor_qos", "reliable_qos", "latched_qos", "BAG_EPOCH_NS"]
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 INPUT_MSGTYPES = {"float64": "std_msgs/msg/Float64", "odometry": "nav_msgs/msg/Odometry",
@@ -121,14 +124,19 @@ def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str 
 
 # ---------------------------------------------------------------- reading
 @dataclass(frozen=True)
-class InputMessage:
-    name: str  # speed / grade / payload
-    receive_ns: int  # bag timestamp: when the recorder (or the node) got it
-    stamp_s: float | None  # header stamp of stamped types, else None
-    value_si: float  # m/s, rad, kg
-    topic: str = ""
-    msgtype: str = ""
-    raw: bytes = b""  # the CDR bytes as recorded
+class InputMessages:
+    """A bag's input messages in receive order, column by column (SI values)."""
+
+    which: np.ndarray  # (n,) index into INPUTS
+    receive_ns: np.ndarray  # (n,) int64 bag timestamps: when the recorder (or the node) got it
+    stamp_s: np.ndarray  # (n,) header stamp of stamped types (s), NaN for plain Float64
+    value_si: np.ndarray  # (n,) m/s, rad, kg
+    connection: np.ndarray  # (n,) index into ``topics``
+    topics: tuple[tuple[str, str], ...]  # (topic, msgtype) per connection
+    raw: list[bytes]  # the CDR bytes as recorded
+
+    def __len__(self) -> int:
+        return int(self.which.size)
 
 
 def _open(path: Path) -> Reader:
@@ -142,8 +150,39 @@ def _open(path: Path) -> Reader:
     return reader
 
 
+def _float64_values(raws: list[bytes]) -> np.ndarray | None:
+    """std_msgs/Float64 payloads at once: 4-byte little-endian CDR header, then the float64.
+    None if any message has another layout (then each is deserialised)."""
+    if not raws or set(map(len, raws)) != {12}:
+        return None
+    buf = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(-1, 12)
+    if not (np.all(buf[:, 0] == 0) and np.all(buf[:, 1] == 1)):
+        return None
+    return buf[:, 4:].copy().view("<f8").ravel()
+
+
+def _decode(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, np.ndarray]:
+    """(value, header stamp s or NaN) of each message of one connection."""
+    if msgtype == "std_msgs/msg/Float64":
+        fast = _float64_values(raws)
+        if fast is not None:
+            return fast, np.full(fast.size, np.nan)
+    value, stamp = np.empty(len(raws)), np.full(len(raws), np.nan)
+    for k, raw in enumerate(raws):
+        msg = TYPESTORE.deserialize_cdr(raw, msgtype)
+        if msgtype == "std_msgs/msg/Float64":
+            value[k] = msg.data
+            continue
+        twist = msg.twist.twist if msgtype == "nav_msgs/msg/Odometry" else msg.twist
+        value[k] = twist.linear.x
+        st = msg.header.stamp
+        if st.sec or st.nanosec:
+            stamp[k] = st.sec + st.nanosec * 1e-9
+    return value, stamp
+
+
 def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str, str] | None = None
-                ) -> tuple[list[InputMessage], dict[str, Any]]:
+                ) -> tuple[InputMessages, dict[str, Any]]:
     """All input messages of a bag in bag-time order, converted to SI; raises BagError naming the problem."""
     path = Path(path)
     topics = {**{k: f"/{k}" for k in INPUTS}, **(topics or {})}
@@ -166,35 +205,47 @@ def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str
                                f"(see input.speed_type)" if name == "speed" else
                                f"{path}: topic {topic} has type {conn.msgtype}, expected {want[name]}")
             conns[conn.id] = (name, conn)
-        out: list[InputMessage] = []
+        order = list(conns)
+        ids: list[int] = []
+        stamps_ns: list[int] = []
+        raws: list[bytes] = []
         try:
             for conn, t_ns, raw in reader.messages(connections=[c for _, c in conns.values()]):
-                name = conns[conn.id][0]
-                msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
-                stamp = None
-                if conn.msgtype == "std_msgs/msg/Float64":
-                    value = msg.data
-                elif conn.msgtype == "nav_msgs/msg/Odometry":
-                    value, stamp = msg.twist.twist.linear.x, msg.header.stamp
-                else:
-                    value, stamp = msg.twist.linear.x, msg.header.stamp
-                if name == "grade":
-                    value = grade_to_rad(value, grade_unit)
-                elif name == "payload":
-                    value = payload_to_kg(value, payload_unit)
-                stamp_s = stamp.sec + stamp.nanosec * 1e-9 if stamp is not None and (stamp.sec or stamp.nanosec) else None
-                out.append(InputMessage(name, t_ns, stamp_s, float(value), conn.topic, conn.msgtype, bytes(raw)))
-        except BagError:
-            raise
+                ids.append(conn.id)
+                stamps_ns.append(t_ns)
+                raws.append(raw)
         except Exception as exc:
-            raise BagError(f"{path}: bag is truncated or corrupt after {len(out)} messages "
+            raise BagError(f"{path}: bag is truncated or corrupt after {len(raws)} messages "
                            f"({type(exc).__name__})") from None
         info = {"path": str(path), "start_ns": reader.start_time, "end_ns": reader.end_time,
                 "message_count": reader.message_count, "topics": {n: c.topic for n, c in conns.values()}}
     finally:
         reader.close()
-    out.sort(key=lambda m: m.receive_ns)  # stable: keeps storage order for equal stamps
-    return out, info
+    slot = np.zeros(max(order) + 1, dtype=np.int64)
+    slot[order] = np.arange(len(order))
+    connection = slot[np.array(ids, dtype=np.int64)] if ids else np.zeros(0, dtype=np.int64)
+    receive_ns = np.array(stamps_ns, dtype=np.int64)
+    value, stamp = np.empty(connection.size), np.full(connection.size, np.nan)
+    for k, cid in enumerate(order):
+        name, conn = conns[cid]
+        sel = np.flatnonzero(connection == k)
+        try:
+            value[sel], stamp[sel] = _decode([raws[i] for i in sel], conn.msgtype)
+        except Exception as exc:
+            raise BagError(f"{path}: topic {conn.topic}: a message does not decode as {conn.msgtype} "
+                           f"({type(exc).__name__})") from None
+        if name == "grade" and grade_unit == "percent":
+            value[sel] = grade_percent_to_rad(value[sel])  # what grade_to_rad does per message, bit for bit
+        elif name == "grade":
+            value[sel] = [grade_to_rad(x, grade_unit) for x in value[sel]]
+        elif name == "payload" and payload_unit != "kg":
+            value[sel] = [payload_to_kg(x, payload_unit) for x in value[sel]]
+    which = np.array([INPUTS.index(conns[cid][0]) for cid in order], dtype=np.int64)[connection] \
+        if connection.size else connection
+    by_time = np.argsort(receive_ns, kind="stable")  # stable: keeps storage order for equal stamps
+    return InputMessages(which[by_time], receive_ns[by_time], stamp[by_time], value[by_time], connection[by_time],
+                         tuple((conns[cid][1].topic, conns[cid][1].msgtype) for cid in order),
+                         [raws[i] for i in by_time]), info
 
 
 # ---------------------------------------------------------------- replay
@@ -204,7 +255,7 @@ class ReplayResult:
     info: dict[str, Any]
     truck: TruckDescription
     settings: MonitorSettings
-    inputs: list[InputMessage] = field(default_factory=list)
+    inputs: InputMessages | None = None
     t0_ns: int = 0
 
     def verdict_sequence(self) -> list[str]:
@@ -218,28 +269,38 @@ class ReplayResult:
 
 def replay(path: str | Path, *, config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
            topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None) -> ReplayResult:
-    """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time."""
+    """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time
+    (``Monitor.run_offline``: the node's feed/step, a whole bag at a time)."""
     truck, params = load_truck(config, overrides)
     settings = MonitorSettings.from_params(params)
+    with _gc_paused():
+        return _replay(path, truck, params, settings, topics, progress)
+
+
+@contextmanager
+def _gc_paused():
+    """The replay allocates a few objects per message and per cycle and frees none of them until the
+    end: the cyclic collector would re-scan them over and over (it doubled the replay's run time)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _replay(path, truck, params, settings, topics, progress) -> ReplayResult:
     msgs, info = read_inputs(path, params, topics)
     mon = Monitor(truck, settings)
     period_ns = int(round(1e9 / params["monitor.rate_hz"]))
-    t0 = msgs[0].receive_ns
-    t_end = msgs[-1].receive_ns
-    n_cycles = (t_end - t0) // period_ns + 1
-    results: list[CycleResult] = []
-    k = 0
-    for c in range(n_cycles):
-        tick_ns = t0 + c * period_ns
-        now_s = tick_ns * 1e-9
-        while k < len(msgs) and msgs[k].receive_ns <= tick_ns:
-            m = msgs[k]
-            receive_s = m.receive_ns * 1e-9
-            mon.feed(m.name, m.stamp_s if m.stamp_s is not None else receive_s, m.value_si, receive_s)
-            k += 1
-        results.append(mon.step(now_s))
-        if progress and (c % 200 == 0 or c == n_cycles - 1):
-            progress(c + 1, n_cycles)
+    t0 = int(msgs.receive_ns[0])
+    n_cycles = (int(msgs.receive_ns[-1]) - t0) // period_ns + 1
+    tick_ns = t0 + np.arange(n_cycles, dtype=np.int64) * period_ns
+    receive_s = msgs.receive_ns * 1e-9
+    stamp_s = np.where(np.isnan(msgs.stamp_s), receive_s, msgs.stamp_s)
+    results = mon.run_offline(msgs.which, stamp_s, msgs.value_si, receive_s, tick_ns * 1e-9,
+                              np.searchsorted(msgs.receive_ns, tick_ns, side="right"), progress)
     info["cycles"] = n_cycles
     info["rate_hz"] = params["monitor.rate_hz"]
     return ReplayResult(results, info, truck, settings, msgs, t0)
@@ -252,13 +313,13 @@ TIMELINE_FIELDS = ("t_s", "stamp_ns", "verdict", "raw_class", "level", "margin",
 
 
 def _series(res: ReplayResult) -> dict[str, np.ndarray]:
-    def col(key: str) -> np.ndarray:
-        return np.array([float(r.values.get(key, "nan")) for r in res.results])
     rs = res.results
+    speed = np.array([r.speed_mps for r in rs])
     return {"t_s": np.array([r.time_s - res.t0_ns * 1e-9 for r in rs]),
             "margin": np.array([r.margin for r in rs]), "robust_margin": np.array([r.robust_margin for r in rs]),
-            "speed_mps": col("speed_mps"), "speed_kmh": col("speed_mps") * 3.6, "grade_percent": col("grade_percent"),
-            "payload_t": col("payload_t"), "accel_mps2": col("accel_mps2")}
+            "speed_mps": speed, "speed_kmh": speed * 3.6,
+            "grade_percent": 100 * np.tan(np.array([r.grade_rad for r in rs])),
+            "payload_t": np.array([r.payload_kg for r in rs]) / 1000, "accel_mps2": np.array([r.accel_mps2 for r in rs])}
 
 
 def summarize(res: ReplayResult) -> dict[str, Any]:
@@ -271,7 +332,7 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
     dist_in = {v.name: 0.0 for v in StabilityClass}
     for v, sp in zip(verdicts, speed):
         time_in[v] += dt
-        dist_in[v] += sp * dt
+        dist_in[v] += float(sp) * dt
     margins = s["margin"]
     finite = np.isfinite(margins)
     worst = int(np.nanargmin(np.where(finite, margins, np.inf))) if finite.any() else None
@@ -308,15 +369,15 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
 
 def write_timeline(res: ReplayResult, path: Path) -> None:
     s = _series(res)
+    g = lambda x: "nan" if not np.isfinite(x) else f"{x:.6g}"  # noqa: E731
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(TIMELINE_FIELDS)
         for i, r in enumerate(res.results):
             w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name, r.level.name,
                         repr(r.margin), repr(r.robust_margin), repr(r.zeta_min), repr(r.frequency_hz),
-                        repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps), r.values.get("speed_mps", "nan"),
-                        r.values.get("accel_mps2", "nan"), r.values.get("grade_percent", "nan"),
-                        r.values.get("payload_t", "nan"), r.message])
+                        repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps), g(s["speed_mps"][i]),
+                        g(s["accel_mps2"][i]), g(s["grade_percent"][i]), g(s["payload_t"][i]), r.message])
 
 
 def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False) -> None:
@@ -328,20 +389,18 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
     ser = TYPESTORE.serialize_cdr
     throttle = DiagnosticsThrottle()
     with open_writer(path, storage, compress) as w:
-        inputs = {}
-        for m in res.inputs:  # the input topics exactly as recorded
-            if m.topic not in inputs:
-                inputs[m.topic] = w.add_connection(m.topic, m.msgtype, typestore=TYPESTORE,
-                                                   offered_qos_profiles=[sensor_qos()])
+        msgs = res.inputs
+        # the input topics exactly as recorded
+        inputs = [w.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[sensor_qos()])
+                  for topic, msgtype in msgs.topics]
         outs = {t: w.add_connection(t, mt, typestore=TYPESTORE, offered_qos_profiles=[q()]) for t, (mt, q) in OUTPUT_TOPICS.items()}
-        raw_in = iter(res.inputs)
-        pending = next(raw_in, None)
+        k, n_in = 0, len(msgs)
         last_verdict = None
         for r in res.results:
             t_ns = int(round(r.time_s * 1e9))
-            while pending is not None and pending.receive_ns <= t_ns:
-                w.write(inputs[pending.topic], pending.receive_ns, pending.raw)
-                pending = next(raw_in, None)
+            while k < n_in and msgs.receive_ns[k] <= t_ns:
+                w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
+                k += 1
             w.write(outs["/hop_monitor/margin"], t_ns, _f64(r.margin))
             w.write(outs["/hop_monitor/robust_margin"], t_ns, _f64(r.robust_margin))
             w.write(outs["/hop_monitor/max_safe_speed"], t_ns, _f64(r.max_safe_speed_mps))

@@ -31,6 +31,34 @@ class Matrices:
         return self.mass_diag[..., :, None] * np.eye(3)
 
 
+# ---------------------------------------------------------------- the equations
+# Plain arithmetic on floats or arrays alike: ``matrices`` below and the compiled per-cycle kernels
+# (``margins``) call these very functions, so the matrix entries exist once.
+
+def traction_coupling(lam, N_r, r_r, omega, h, h_r, V, mu, rho):
+    """G = lambda_r N_r / (r_r omega_r0), Q = h_r + V / omega_r0, e = mu h - rho h_r (model.md §3)."""
+    return lam * N_r / (r_r * omega), h_r + V / omega, mu * h - rho * h_r
+
+
+def damping_entries(c_f, c_r, a, b, h, h_f, rho, mu, e, G, Q):
+    """C row-major (model.md §3): tyre dampers plus the slip coupling G."""
+    return (c_f + c_r, -c_f * a + c_r * b, 0.0,
+            -c_f * a + c_r * b + rho * h_f * c_f - e * c_r,
+            c_f * a**2 + c_r * b**2 - rho * h_f * c_f * a - e * c_r * b + h * Q * G, h * G,
+            rho * c_f - (mu - rho) * c_r, -rho * c_f * a - (mu - rho) * c_r * b + Q * G, G)
+
+
+def stiffness_entries(k_f, k_r, a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch):
+    """K's first two columns row-major, (k11, k12, k21, k22, k31, k32) (model.md §3; the third is 0)."""
+    k21 = -k_f * a + k_r * b + rho * h_f * k_f - e * k_r
+    k22 = k_f * a**2 + k_r * b**2 - rho * h_f * k_f * a - e * k_r * b - (N_f * h_f + N_r * h_r)
+    if full_pitch:  # optional full pitch equation (model.md §3)
+        k21 = k21 + mu * N_r
+        k22 = k22 + (-rho * a * N_f + rho * b * N_r)
+    return (k_f + k_r, -k_f * a + k_r * b, k21, k22, rho * k_f - (mu - rho) * k_r,
+            -rho * k_f * a - (mu - rho) * k_r * b)
+
+
 def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False) -> Matrices:
     """M, C, K at the operating point (model.md §3)."""
     shape = op.shape
@@ -42,32 +70,13 @@ def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False)
     k_f, k_r = f64(vp.k_front_n_per_m), f64(vp.k_rear_n_per_m)
     c_f, c_r = f64(vp.c_front_n_s_per_m), f64(vp.c_rear_n_s_per_m)
     N_f, N_r, V = op.load_front_n, op.load_rear_n, op.speed_mps
-    mu, omega = op.mu, op.wheel_speed_rad_s
-    G = op.traction_slope * N_r / (r_r * omega)  # G = lambda_r N_r / (r_r omega_r0)
-    Q = h_r + V / omega  # Q = h_r + V / omega_r0
-    e = mu * h - rho * h_r  # e = mu h - rho h_r
-
+    G, Q, e = traction_coupling(op.traction_slope, N_r, r_r, op.wheel_speed_rad_s, h, h_r, V, op.mu, rho)
     C = np.empty(shape + (3, 3))
-    C[..., 0, 0] = c_f + c_r
-    C[..., 0, 1] = -c_f * a + c_r * b
-    C[..., 0, 2] = 0.0
-    C[..., 1, 0] = -c_f * a + c_r * b + rho * h_f * c_f - e * c_r
-    C[..., 1, 1] = c_f * a**2 + c_r * b**2 - rho * h_f * c_f * a - e * c_r * b + h * Q * G
-    C[..., 1, 2] = h * G
-    C[..., 2, 0] = rho * c_f - (mu - rho) * c_r
-    C[..., 2, 1] = -rho * c_f * a - (mu - rho) * c_r * b + Q * G
-    C[..., 2, 2] = G
-
+    (C[..., 0, 0], C[..., 0, 1], C[..., 0, 2], C[..., 1, 0], C[..., 1, 1], C[..., 1, 2], C[..., 2, 0], C[..., 2, 1],
+     C[..., 2, 2]) = damping_entries(c_f, c_r, a, b, h, h_f, rho, op.mu, e, G, Q)
     K = np.zeros(shape + (3, 3))  # third column stays 0: x has no spring
-    K[..., 0, 0] = k_f + k_r
-    K[..., 0, 1] = -k_f * a + k_r * b
-    K[..., 1, 0] = -k_f * a + k_r * b + rho * h_f * k_f - e * k_r
-    K[..., 1, 1] = k_f * a**2 + k_r * b**2 - rho * h_f * k_f * a - e * k_r * b - (N_f * h_f + N_r * h_r)
-    K[..., 2, 0] = rho * k_f - (mu - rho) * k_r
-    K[..., 2, 1] = -rho * k_f * a - (mu - rho) * k_r * b
-    if full_pitch:  # optional full pitch equation (model.md §3)
-        K[..., 1, 0] += mu * N_r
-        K[..., 1, 1] += -rho * a * N_f + rho * b * N_r
+    K[..., 0, 0], K[..., 0, 1], K[..., 1, 0], K[..., 1, 1], K[..., 2, 0], K[..., 2, 1] = stiffness_entries(
+        k_f, k_r, a, b, h_f, h_r, rho, op.mu, e, N_f, N_r, full_pitch)
     mass_diag = np.empty(shape + (3,))
     mass_diag[..., 0], mass_diag[..., 1], mass_diag[..., 2] = m, I, m
     return Matrices(mass_diag=mass_diag, damping=C, stiffness=K)

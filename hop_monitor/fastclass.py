@@ -22,14 +22,14 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["quintic", "classify_one", "classify_batch", "worst_zeta", "cos_table"]
+__all__ = ["quintic", "quintic_entries", "classify_one", "classify_batch", "worst_zeta", "cos_table", "rotated",
+           "hurwitz5_all", "hurwitz10_all"]
 
 
 @njit(cache=True, inline="always")
-def quintic(m, I, C, K):
-    """Coefficients a0..a5 of p(s) = det(M s^2 + C s + K) / s; C, K flat row-major (9,)."""
-    C11, C12, C21, C22, C23, C31, C32, C33 = C[0], C[1], C[3], C[4], C[5], C[6], C[7], C[8]
-    K11, K12, K21, K22, K31, K32 = K[0], K[1], K[3], K[4], K[6], K[7]
+def quintic_entries(m, I, C11, C12, C21, C22, C23, C31, C32, C33, K11, K12, K21, K22, K31, K32):
+    """Coefficients a0..a5 of p(s) = det(M s^2 + C s + K) / s from the matrix entries (C13 = 0, K's third
+    column 0)."""
     # expand along the first row; the third column is s (0, C23, m s + C33)
     x3 = I * m
     x2 = I * C33 + C22 * m
@@ -47,17 +47,28 @@ def quintic(m, I, C, K):
     return a0, a1, a2, a3, a4, a5
 
 
-def _routh_source(n: int, name: str) -> str:
+@njit(cache=True, inline="always")
+def quintic(m, I, C, K):
+    """Coefficients a0..a5 of p(s) = det(M s^2 + C s + K) / s; C, K flat row-major (9,)."""
+    return quintic_entries(m, I, C[0], C[1], C[3], C[4], C[5], C[6], C[7], C[8], K[0], K[1], K[3], K[4], K[6], K[7])
+
+
+def _routh_source(n: int, name: str, branch_free: bool = False) -> str:
     """Straight-line Routh test for degree n on scalars c0..cn (c_n > 0 assumed): True iff Hurwitz.
 
-    Generated once at import; scalar code lets numba keep everything in registers.
+    Generated once at import; scalar code lets numba keep everything in registers. The branch-free
+    form (every condition and-ed, no early return) lets a loop over many polynomials run in SIMD
+    lanes; a failed pivot only poisons entries whose result is already False.
     """
     lines = [f"def {name}({', '.join(f'c{k}' for k in range(n + 1))}):"]
-    lines.append("    if not (" + " and ".join(f"c{k} > 0.0" for k in range(n)) + "):\n        return False")
+    positive = " & ".join(f"(c{k} > 0.0)" for k in range(n))
+    lines.append(f"    ok = {positive}" if branch_free else
+                 "    if not (" + " and ".join(f"c{k} > 0.0" for k in range(n)) + "):\n        return False")
     rows = [[f"c{n - 2 * j}" for j in range(n // 2 + 1)], [f"c{n - 1 - 2 * j}" for j in range((n - 1) // 2 + 1)]]
     for k in range(2, n + 1):
         top, bot = rows[-2], rows[-1]
-        lines.append(f"    if not {bot[0]} > 0.0:\n        return False")
+        lines.append(f"    ok = ok & ({bot[0]} > 0.0)" if branch_free else
+                     f"    if not {bot[0]} > 0.0:\n        return False")
         lines.append(f"    q{k} = {top[0]} / {bot[0]}")
         new = []
         for j in range((n - k) // 2 + 1):
@@ -67,7 +78,7 @@ def _routh_source(n: int, name: str) -> str:
             lines.append(f"    {v} = {t} - q{k} * {b}" if b != "0.0" else f"    {v} = {t}")
             new.append(v)
         rows.append(new)
-    lines.append(f"    return {rows[-1][0]} > 0.0")
+    lines.append(f"    return ok & ({rows[-1][0]} > 0.0)" if branch_free else f"    return {rows[-1][0]} > 0.0")
     return "\n".join(lines)
 
 
@@ -90,10 +101,15 @@ def _product_source() -> str:
 _ns: dict = {}
 exec(_routh_source(5, "_hurwitz5"), _ns)  # noqa: S102 - generated from the Routh recursion above
 exec(_routh_source(10, "_hurwitz10"), _ns)  # noqa: S102
+exec(_routh_source(5, "hurwitz5_all", branch_free=True), _ns)  # noqa: S102
+exec(_routh_source(10, "hurwitz10_all", branch_free=True), _ns)  # noqa: S102
 exec(_product_source(), _ns)  # noqa: S102
 _hurwitz5 = njit(cache=False, inline="always")(_ns["_hurwitz5"])
 _hurwitz10 = njit(cache=False, inline="always")(_ns["_hurwitz10"])
 _rotated = njit(cache=False, inline="always")(_ns["_rotated"])
+rotated = _rotated
+hurwitz5_all = njit(cache=False, inline="always")(_ns["hurwitz5_all"])
+hurwitz10_all = njit(cache=False, inline="always")(_ns["hurwitz10_all"])
 
 
 @njit(cache=True)

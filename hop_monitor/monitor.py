@@ -8,13 +8,16 @@ in message-time order, so live and offline verdicts agree.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from .dynamics import state_matrix, tyre_matrices
-from .estimator import GRADE, PAYLOAD, SPEED, InputFilter
+from .estimator import COUNT_FIELDS, GRADE, PAYLOAD, REJECT_REASONS, SAMPLE_FIELDS, SPEED, InputFilter, run_filters
+from .estimator import sample as sample_estimate
+from .fastclass import cos_table
+from .margins import cycle_margins, member_multipliers, robust_worst_zeta, vehicle_rows
 from .operating_point import Feasibility, grade_percent_to_rad
 from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
 from .truck import TruckDescription, VehicleParams
@@ -143,24 +146,46 @@ class InputStatus:
     values: dict[str, str]
 
 
-@dataclass(frozen=True)
 class CycleResult:
-    """Everything one cycle publishes."""
+    """Everything one cycle publishes. The numbers are set when the cycle runs; the text (message,
+    key-values, input statuses) and the labelled modes are built from them on first use, so an
+    offline replay pays for them only where it shows them."""
 
-    time_s: float
-    verdict: StabilityClass  # after hysteresis
-    raw_class: StabilityClass
-    margin: float
-    robust_margin: float
-    zeta_min: float
-    frequency_hz: float
-    growth_rate_per_s: float
-    max_safe_speed_mps: float
-    modes: tuple[Mode, ...]
-    level: DiagnosticLevel
-    message: str
-    values: dict[str, str]
-    inputs: tuple[InputStatus, ...] = field(default=())
+    def __init__(self, time_s: float, verdict: StabilityClass, raw_class: StabilityClass, margin: float,
+                 robust_margin: float, zeta_min: float, frequency_hz: float, growth_rate_per_s: float,
+                 max_safe_speed_mps: float, level: DiagnosticLevel, speed_mps: float = math.nan,
+                 accel_mps2: float = math.nan, grade_rad: float = math.nan, payload_kg: float = math.nan,
+                 text: "Callable[[CycleResult], tuple]" | None = None) -> None:
+        self.time_s, self.verdict, self.raw_class = time_s, verdict, raw_class
+        self.margin, self.robust_margin, self.zeta_min = margin, robust_margin, zeta_min
+        self.frequency_hz, self.growth_rate_per_s, self.max_safe_speed_mps = frequency_hz, growth_rate_per_s, \
+            max_safe_speed_mps
+        self.level = level
+        self.speed_mps, self.accel_mps2, self.grade_rad, self.payload_kg = speed_mps, accel_mps2, grade_rad, payload_kg
+        self._text = text
+        self._built: tuple | None = None
+
+    def _build(self) -> tuple:
+        if self._built is None:
+            self._built = self._text(self) if self._text else ((), "", {}, ())
+            self._text = None
+        return self._built
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        return self._build()[0]
+
+    @property
+    def message(self) -> str:
+        return self._build()[1]
+
+    @property
+    def values(self) -> dict[str, str]:
+        return self._build()[2]
+
+    @property
+    def inputs(self) -> tuple[InputStatus, ...]:
+        return self._build()[3]
 
 
 def grade_to_rad(value: float, unit: str) -> float:
@@ -219,8 +244,24 @@ def label_modes(eigvals: np.ndarray, eigvecs: np.ndarray, half_wheelbase_m: floa
     return sorted(out, key=lambda e: e[0].imag)
 
 
+_STALE, _STANDSTILL, _EVAL = 0, 1, 2  # what a cycle needs, decided before any model work
+_CLASSES = tuple(StabilityClass)
+_LEVEL_OF = {StabilityClass.UNSTABLE: DiagnosticLevel.ERROR, StabilityClass.POTENTIALLY_UNSTABLE: DiagnosticLevel.WARN,
+             StabilityClass.STABLE: DiagnosticLevel.OK}
+_INVALID, _BELOW_MIN, _POWER = (int(Feasibility.INVALID_INPUT), int(Feasibility.BELOW_MIN_SPEED),
+                                int(Feasibility.POWER_LIMIT))
+ROBUST_ITERS = 28  # robust margin bisection: zeta to 2**-28
+EVAL_CHUNK = 4096  # cycles per core pass in the offline replay
+
+
 class Monitor:
-    """The monitor core. Times are seconds on the node clock (or message time offline)."""
+    """The monitor core. Times are seconds on the node clock (or message time offline).
+
+    A cycle runs in three steps: ``_decide`` (fresh inputs? standstill? the operating point),
+    ``_evaluate`` (the model: one core pass for the cycle, the compiled scan and robust margin) and
+    ``_conclude`` (hysteresis, the result). The node does them once per tick; ``run_offline`` does
+    each step for a whole bag in turn, with the model for thousands of cycles in one pass -- the
+    same functions on the same numbers, so live and offline results agree to the last bit."""
 
     def __init__(self, truck: TruckDescription, settings: MonitorSettings = MonitorSettings()) -> None:
         self.truck = truck
@@ -237,15 +278,15 @@ class Monitor:
         self._last_now: float | None = None
         self.standstill = False
         self._passive_cache: tuple[float, list] | None = None
+        self._pivot = np.full(1, -1, dtype=np.int64)  # robust set's least-damped member, cycle to cycle
         self._build_uncertainty()
         self._warm_up()
 
     def _warm_up(self) -> None:
         """Load the compiled kernels now, not in the first cycle (a first call costs ~0.5 s)."""
-        vp = self.truck.at_payload(np.zeros(2))
-        p = prepare(vp, np.array([5.0, 8.0]), 0.0, 0.0, self.settings.model_options)
-        p.fast_class()
-        p.worst_margin()
+        pre = (0.0, _EVAL, 5.0, 0.0, 0.0, 0.0, False, None, None, None)
+        self._evaluate([pre, pre])
+        self._pivot[0] = -1
 
     # ------------------------------------------------------------ settings
     def update_settings(self, **changes: Any) -> None:
@@ -257,15 +298,20 @@ class Monitor:
         self._build_uncertainty()
 
     def _build_uncertainty(self) -> None:
-        """Multipliers of the robust-margin set: levels^5 combinations of
-        (front tyre stiffness, rear tyre stiffness, tyre damping, I_yy, CG height)."""
+        """The robust-margin set: levels^5 combinations of multipliers of (front tyre stiffness, rear
+        tyre stiffness, tyre damping, I_yy, CG height); ``_unc`` lists them in the kernel's member order."""
         s = self.settings
         lv = np.linspace(1 - s.uncertainty_fraction, 1 + s.uncertainty_fraction, s.uncertainty_levels) \
             if s.uncertainty_levels > 1 else np.ones(1)
-        grid = np.meshgrid(*([lv] * 5), indexing="ij")
-        self._unc = np.stack([g.ravel() for g in grid], axis=-1)  # (levels^5, 5)
+        self._levels, self._inner = lv, member_multipliers(lv)
+        n_in = self._inner.shape[1]
+        self._unc = np.array([(*self._inner[:, j], lv[ih]) for ih in range(len(lv)) for j in range(n_in)])
+        n = len(self._unc)
+        self._scratch = (np.empty((5, n)), np.empty(n, np.bool_), np.empty(n, np.bool_))
+        self._pivot = np.full(1, -1, dtype=np.int64)
         # from the reference study's lowest speed, 8 km/h (model.md §5), to the top speed
         self._scan = np.linspace(min(8.0 / 3.6, s.top_speed_mps), s.top_speed_mps, s.safe_speed_steps)
+        self._cos_k = cos_table(s.zeta_sm)
 
     def clock_jumped_back(self, now_s: float) -> None:
         """The clock went back (a looped bag, a restarted simulation): start afresh."""
@@ -288,146 +334,266 @@ class Monitor:
     def rejected_counts(self) -> dict[str, int]:
         return {f"{n}.{r}": c for n, f in self.filters.items() for r, c in f.rejected.items()}
 
-    def _input_status(self, name: str, now: float, smp) -> InputStatus:
-        f = self.filters[name]
-        rate = smp.arrival_rate_hz if smp else 0.0
-        rejected = sum(f.rejected.values())
-        values = {"age_s": _fmt(smp.age_s if smp else math.nan), "rate_hz": _fmt(rate, ".3g"),
-                  "accepted": str(f.accepted), "rejected": str(rejected), "steps": str(f.steps)}
-        values.update({f"rejected_{r}": str(c) for r, c in f.rejected.items()})
-        if smp is None:
-            return InputStatus(name, DiagnosticLevel.STALE, "never received", values)
-        if smp.age_s > self.settings.input_timeout_s:
-            return InputStatus(name, DiagnosticLevel.STALE,
-                               f"stale: last accepted sample {smp.age_s:.2f} s ago", values)
-        level = DiagnosticLevel.WARN if rejected and f.rejected["outlier"] + f.rejected["non_finite"] \
-            + f.rejected["out_of_range"] > 0.05 * max(f.accepted, 1) else DiagnosticLevel.OK
-        return InputStatus(name, level, f"fresh, {rate:.1f} Hz" + (", many rejected" if level else ""), values)
-
     # ------------------------------------------------------------ cycle
     def step(self, now_s: float) -> CycleResult:
         """One verdict cycle at clock time ``now_s``."""
-        self.cycles += 1
         if self._last_now is not None and now_s < self._last_now - BACKWARD_JUMP_S:
             self.clock_jumped_back(now_s)
         self._last_now = now_s
-        samples = {n: self.filters[n].sample(now_s) for n in INPUTS}
-        inputs = tuple(self._input_status(n, now_s, samples[n]) for n in INPUTS)
-        stale = [s for s in inputs if s.level == DiagnosticLevel.STALE]
-        if stale:
-            self.hysteresis.step(StabilityClass.STALE, math.nan)
-            why = "; ".join(f"{s.name} {s.message}" for s in stale)
-            return self._empty(now_s, StabilityClass.STALE, DiagnosticLevel.STALE, f"STALE: {why}", inputs, samples)
-        speed = samples["speed"].value
-        accel = samples["speed"].rate if self.settings.use_acceleration else 0.0
-        accel_clipped = abs(accel) > MAX_ACCEL_MPS2
-        accel = max(-MAX_ACCEL_MPS2, min(MAX_ACCEL_MPS2, accel))
-        grade = samples["grade"].value
-        payload = min(max(samples["payload"].value, 0.0), 1.5 * self.truck.payload_capacity_kg)
-        self.standstill = speed < (STANDSTILL_EXIT_MPS if self.standstill else STANDSTILL_ENTER_MPS)
-        if self.standstill and math.isfinite(speed):
-            self.hysteresis.step(StabilityClass.INFEASIBLE, math.nan)
-            return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.OK,
-                               f"INFEASIBLE: standstill (speed {speed:.2f} m/s): no power hop possible, "
-                               "model not applicable", inputs, samples,
-                               {"speed_mps": _fmt(speed), "accel_mps2": _fmt(accel),
-                                "grade_percent": _fmt(100 * math.tan(grade)), "payload_t": _fmt(payload / 1000)})
-        try:
-            r = self._evaluate(now_s, speed, accel, grade, payload, inputs, samples)
-            if accel_clipped:
-                r.values["accel_clipped"] = "true"
-                r = replace(r, message=r.message + f"; speed-rate estimate beyond +-{MAX_ACCEL_MPS2:g} m/s^2 "
-                            "(clipped): check the speed sensor")
-            return r
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
-            self.eigen_failures += 1
-            self.hysteresis.step(StabilityClass.INFEASIBLE, math.nan)
-            return self._empty(now_s, StabilityClass.INFEASIBLE, DiagnosticLevel.ERROR,
-                               f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})", inputs, samples)
+        smp = np.zeros((len(INPUTS), len(SAMPLE_FIELDS)))
+        have = np.array([sample_estimate(f.state, f.params, now_s, smp[i]) for i, f in enumerate(self.filters.values())])
+        pre = self._decide(now_s, smp.tolist(), have.tolist(), np.stack([f.counts for f in self.filters.values()]))
+        return self._conclude(pre, self._evaluate([pre]) if pre[1] == _EVAL else None, 0)
 
-    def _batch(self, vp: VehicleParams, speed: float, accel: float) -> tuple[VehicleParams, np.ndarray, np.ndarray]:
-        """One batch per cycle (the numpy overhead is paid once): [the case] + [steady speed scan for
-        max_safe_speed] + [the uncertainty set at the case's speed and acceleration]. The set multiplies
-        front tyre stiffness, rear tyre stiffness, tyre damping (both axles), I_yy and CG height."""
-        unc, n_scan = self._unc, len(self._scan)
-        lead = np.ones(1 + n_scan)
-        col = lambda k: np.concatenate([lead, unc[:, k]])  # noqa: E731
-        c_mult = col(2)
-        vpb = vp.replace(k_front_n_per_m=vp.k_front_n_per_m * col(0), k_rear_n_per_m=vp.k_rear_n_per_m * col(1),
-                         c_front_n_s_per_m=vp.c_front_n_s_per_m * c_mult, c_rear_n_s_per_m=vp.c_rear_n_s_per_m * c_mult,
-                         iyy_kg_m2=vp.iyy_kg_m2 * col(3), h_m=vp.h_m * col(4))
-        speeds = np.concatenate([[speed], self._scan, np.full(len(unc), speed)])
-        accels = np.concatenate([[accel], np.zeros(n_scan), np.full(len(unc), accel)])
-        return vpb, speeds, accels
-
-    def _max_safe_speed(self, clear: np.ndarray) -> float:
-        """Highest scanned speed such that every scanned speed from 8 km/h up to it is clear
-        (margin > 0). NaN: even the lowest speed is in the warning band."""
-        if not clear[0]:
-            return math.nan
-        return float(self._scan[-1] if clear.all() else self._scan[int(np.argmin(clear)) - 1])
-
-    def _evaluate(self, now, speed, accel, grade, payload, inputs, samples) -> CycleResult:
-        s = self.settings
-        vp = self.truck.at_payload(payload)
-        vpb, speeds, accels = self._batch(vp, speed, accel)
-        n_scan = len(self._scan)
-        batch = prepare(vpb, speeds, grade, accels, s.model_options)  # one pass of the core for all rows
-        v = finish(batch.take(slice(0, 1)))  # the case itself: eigenvalues, exact margin
-        raw = StabilityClass(int(v.stability_class[0]))
-        flags = Feasibility(int(v.flags[0]))
-        op = v.op
-        opv = {"speed_mps": _fmt(speed), "accel_mps2": _fmt(accel), "grade_percent": _fmt(100 * math.tan(grade)),
-               "payload_t": _fmt(payload / 1000), "mass_kg": _fmt(float(vp.mass_kg)),
-               "load_front_n": _fmt(float(op.load_front_n[0])), "load_rear_n": _fmt(float(op.load_rear_n[0])),
-               "mu": _fmt(float(op.mu[0])), "slip": _fmt(float(op.slip[0])), "power_w": _fmt(float(op.power_w[0]))}
-        if raw == StabilityClass.INFEASIBLE:
-            self.hysteresis.step(raw, math.nan)
-            if flags & Feasibility.BELOW_MIN_SPEED and not flags & Feasibility.INVALID_INPUT:
-                return self._empty(now, raw, DiagnosticLevel.OK,
-                                   f"INFEASIBLE: standstill ({flags.describe()}): no power hop possible, "
-                                   "model not applicable", inputs, samples, opv)
-            if flags & Feasibility.INVALID_INPUT:
-                self.eigen_failures += 1
-                return self._empty(now, raw, DiagnosticLevel.ERROR,
-                                   "ERROR: non-finite model matrices or eigenvalues; verdict withheld",
-                                   inputs, samples, opv)
-            return self._empty(now, raw, DiagnosticLevel.WARN,
-                               f"INFEASIBLE: {flags.describe()} at this operating point: model not applicable",
-                               inputs, samples, opv)
-        margin = float(v.margin[0])
-        verdict = self.hysteresis.step(raw, margin)
-        # margin > 0 is exactly class STABLE, so the scan needs no eigenvalues
-        max_safe = self._max_safe_speed(batch.take(slice(1, 1 + n_scan)).fast_class() == StabilityClass.STABLE)
-        robust_margin = batch.take(slice(1 + n_scan, None)).worst_margin(hint_zeta=float(v.zeta_min[0]) + 1e-12)
-        modes = self._modes(vp, v, payload)
-        level, message = self._message(verdict, raw, margin, modes, float(v.growth_rate_per_s[0]), max_safe, flags,
-                                       float(op.power_w[0]))
-        values = {"margin": _fmt(margin), "robust_margin": _fmt(robust_margin), "zeta_min": _fmt(float(v.zeta_min[0])),
-                  "zeta_sm": _fmt(s.zeta_sm), "raw_class": raw.name,
-                  "frequency_hz": _fmt(float(v.frequency_hz[0])),
-                  "growth_rate_per_s": _fmt(float(v.growth_rate_per_s[0])), "D": _fmt(float(v.D[0])),
-                  "H_hat": _fmt(float(v.H_hat[0])), "max_safe_speed_mps": _fmt(max_safe), **opv,
-                  **self._common_values(inputs)}
-        return CycleResult(now, verdict, raw, margin, robust_margin, float(v.zeta_min[0]), float(v.frequency_hz[0]),
-                           float(v.growth_rate_per_s[0]), max_safe, modes, level, message, values, inputs)
-
-    def _modes(self, vp: VehicleParams, v, payload_kg: float) -> tuple[Mode, ...]:
-        """Label the case's oscillatory modes and attach their passive damping ratios."""
-        half_l = 0.5 * self.truck.wheelbase_m
-        A = state_matrix(type(v.mx)(v.mx.mass_diag[0], v.mx.damping[0], v.mx.stiffness[0]))
-        w, vec = np.linalg.eig(A)
-        active = label_modes(w, vec, half_l)
-        passive = self._passive_modes(vp, payload_kg)
+    def run_offline(self, which: np.ndarray, stamp_s: np.ndarray, value_si: np.ndarray, receive_s: np.ndarray,
+                    tick_s: np.ndarray, tick_end: np.ndarray,
+                    progress: Callable[[int, int], None] | None = None) -> list[CycleResult]:
+        """A whole recording: message k (input ``INPUTS[which[k]]``, in receive order) is fed before tick c
+        when k < tick_end[c]; a cycle at every tick (nondecreasing, s). Equal, cycle by cycle and bit by
+        bit, to ``feed`` and ``step`` called in that order."""
+        if tick_s.size and np.any(np.diff(tick_s) < 0):
+            raise ValueError("ticks must not go back")
+        fs = list(self.filters.values())
+        states, counts = np.stack([f.state for f in fs]), np.stack([f.counts for f in fs])
+        n = tick_s.size
+        samples = np.zeros((n, len(fs), len(SAMPLE_FIELDS)))
+        have = np.zeros((n, len(fs)), dtype=np.bool_)
+        snap = np.zeros((n, len(fs), len(COUNT_FIELDS)), dtype=np.int64)
+        run_filters(states, np.stack([f.params for f in fs]), counts, which.astype(np.int64), stamp_s, value_si,
+                    receive_s, tick_s, tick_end.astype(np.int64), samples, have, snap)
+        for i, f in enumerate(fs):
+            f.state[:], f.counts[:] = states[i], counts[i]
+        pres = []
+        for c, (t, smp, hv) in enumerate(zip(tick_s.tolist(), samples.tolist(), have.tolist())):
+            pres.append(self._decide(t, smp, hv, snap[c]))
+        if n:
+            self._last_now = float(tick_s[-1])
+        todo = [c for c, p in enumerate(pres) if p[1] == _EVAL]
+        rows_of: dict[int, tuple[Any, int]] = {}
+        for start in range(0, len(todo), EVAL_CHUNK):
+            chunk = todo[start:start + EVAL_CHUNK]
+            rows = self._evaluate([pres[c] for c in chunk])
+            rows_of.update({c: (rows, k) for k, c in enumerate(chunk)})
+            if progress:
+                progress(min(start + EVAL_CHUNK, len(todo)), len(todo))
         out = []
-        for s, label in active:
+        for c, pre in enumerate(pres):
+            rows, k = rows_of.get(c, (None, 0))
+            out.append(self._conclude(pre, rows, k))
+        return out
+
+    def _decide(self, now: float, smp: np.ndarray, have: np.ndarray, counts: np.ndarray) -> tuple:
+        """Fresh inputs -> the operating point to evaluate, or why there is none (STALE, standstill).
+        smp (inputs, SAMPLE_FIELDS), have (inputs,), counts (inputs, COUNT_FIELDS): the filters now."""
+        self.cycles += 1
+        timeout = self.settings.input_timeout_s
+        sp, gr, pl = smp  # lists of SAMPLE_FIELDS
+        if not (have[0] and have[1] and have[2] and sp[3] <= timeout and gr[3] <= timeout and pl[3] <= timeout):
+            return (now, _STALE, math.nan, math.nan, math.nan, math.nan, False, smp, have, counts)
+        speed = sp[0]
+        accel = sp[1] if self.settings.use_acceleration else 0.0
+        clipped = abs(accel) > MAX_ACCEL_MPS2
+        accel = max(-MAX_ACCEL_MPS2, min(MAX_ACCEL_MPS2, accel))
+        grade = gr[0]
+        payload = min(max(pl[0], 0.0), 1.5 * self.truck.payload_capacity_kg)
+        self.standstill = speed < (STANDSTILL_EXIT_MPS if self.standstill else STANDSTILL_ENTER_MPS)
+        kind = _STANDSTILL if self.standstill and math.isfinite(speed) else _EVAL
+        return (now, kind, speed, accel, grade, payload, clipped, smp, have, counts)
+
+    def _evaluate(self, pres: list[tuple]) -> dict[str, Any]:
+        """The model for a batch of cycles: one core pass (operating point, matrices, eigenvalues:
+        ``stability.prepare/finish``), then the compiled safe-speed scan and robust margin."""
+        speed, accel, grade, payload = (np.array([p[k] for p in pres]) for k in (2, 3, 4, 5))
+        n = len(pres)
+        vp = self.truck.at_payload(payload)
+        try:
+            batch = prepare(vp, speed, grade, accel, self.settings.model_options)
+            v = finish(batch)
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+            if n == 1:
+                return {"error": exc}
+            parts = [self._evaluate([p]) for p in pres]  # find the failing cycle(s)
+            return {"parts": parts}
+        s = self.settings
+        feasible = v.stability_class != StabilityClass.INFEASIBLE
+        vrows = vehicle_rows(vp, n)
+        first_unclear = np.empty(n, dtype=np.int64)
+        worst = np.empty(n)
+        growing = np.zeros(n, dtype=np.bool_)
+        cycle_margins(vrows, grade, accel, speed, feasible, v.zeta_min + 1e-12, self._scan, self._cos_k, self._levels,
+                      self._inner, s.full_pitch, ROBUST_ITERS, self._pivot, first_unclear, worst, growing,
+                      *self._scratch)
+        robust = worst - s.zeta_sm
+        for r in np.flatnonzero(growing):
+            robust[r] = self._growing_margin(vrows[r], vp, r, speed[r], accel[r], grade[r], float(v.zeta_min[r]))
+        idx = np.clip(first_unclear - 1, 0, len(self._scan) - 1)
+        max_safe = np.where(first_unclear > 0, self._scan[idx], math.nan)
+        num = np.stack([v.margin, robust, v.zeta_min, v.frequency_hz, v.growth_rate_per_s, max_safe], axis=-1)
+        return {"v": v, "A": batch.A, "vp": vp, "num": num.tolist(), "cls": v.stability_class.tolist(),
+                "flags": v.flags.tolist()}
+
+    def _growing_margin(self, vrow, vp: VehicleParams, r: int, speed, accel, grade, zeta_case: float) -> float:
+        """Growing members of the robust set cannot be ranked by the Hurwitz test: their margins come
+        from their eigenvalues (the core), and are below every non-growing member's."""
+        B, usable, growing = (np.empty_like(x) for x in self._scratch)
+        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch,
+                          zeta_case + 1e-12, -1, 0, B, usable, growing)
+        f = self._unc[growing]
+        one = VehicleParams(**{name: np.asarray(getattr(vp, name))[..., r] if np.ndim(getattr(vp, name)) else
+                               getattr(vp, name) for name in VehicleParams.__dataclass_fields__})
+        members = one.replace(k_front_n_per_m=one.k_front_n_per_m * f[:, 0], k_rear_n_per_m=one.k_rear_n_per_m * f[:, 1],
+                              c_front_n_s_per_m=one.c_front_n_s_per_m * f[:, 2],
+                              c_rear_n_s_per_m=one.c_rear_n_s_per_m * f[:, 2], iyy_kg_m2=one.iyy_kg_m2 * f[:, 3],
+                              h_m=one.h_m * f[:, 4])
+        return float(np.nanmin(finish(prepare(members, speed, grade, accel, self.settings.model_options)).margin))
+
+    def _conclude(self, pre: tuple, rows: dict[str, Any] | None, k: int) -> CycleResult:
+        """Hysteresis and the cycle's result (its text is built on first use)."""
+        now, kind, speed, accel, grade, payload, clipped, smp, have, counts = pre
+        s, nan = self.settings, math.nan
+        if rows is not None and "parts" in rows:
+            rows, k = rows["parts"][k], 0
+        if kind != _EVAL or rows is None or "error" in rows:
+            cls = StabilityClass.STALE if kind == _STALE else StabilityClass.INFEASIBLE
+            if kind == _EVAL:
+                self.eigen_failures += 1
+            self.hysteresis.step(cls, nan)
+            level = {_STALE: DiagnosticLevel.STALE, _STANDSTILL: DiagnosticLevel.OK}.get(kind, DiagnosticLevel.ERROR)
+            snap = self._snapshot()
+            exc = rows["error"] if kind == _EVAL and rows else None
+            return CycleResult(now, cls, cls, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
+                               lambda r: self._text_empty(r, kind, exc, smp, have, counts, snap, s))
+        v = rows["v"]
+        raw = _CLASSES[rows["cls"][k]]
+        flags = rows["flags"][k]  # Feasibility bits as an int (an IntFlag is built only for text)
+        if raw == StabilityClass.INFEASIBLE:
+            self.hysteresis.step(raw, nan)
+            if flags & _INVALID:
+                self.eigen_failures += 1
+                level = DiagnosticLevel.ERROR
+            elif flags & _BELOW_MIN:
+                level = DiagnosticLevel.OK
+            else:
+                level = DiagnosticLevel.WARN
+            snap = self._snapshot()
+            return CycleResult(now, raw, raw, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
+                               lambda r: self._text_infeasible(r, flags, rows, k, smp, have, counts, snap, s))
+        num = rows["num"][k]  # margin, robust margin, zeta_min, frequency, growth rate, max safe speed
+        margin = num[0]
+        verdict = self.hysteresis.step(raw, margin)
+        level = _LEVEL_OF[verdict]
+        if flags & _POWER and level < DiagnosticLevel.WARN:
+            level = DiagnosticLevel.WARN
+        snap = self._snapshot()
+        return CycleResult(now, verdict, raw, margin, num[1], num[2], num[3], num[4], num[5], level,
+                           speed, accel, grade, payload,
+                           lambda r: self._text_verdict(r, flags, clipped, rows, k, smp, have, counts, snap, s))
+
+    def _snapshot(self) -> tuple[int, int, bool]:
+        return self.clock_resets, self.eigen_failures, self.hysteresis.active
+
+    # ------------------------------------------------------------ text (built on first use)
+    def _input_statuses(self, smp, have, counts, s: MonitorSettings) -> tuple[InputStatus, ...]:
+        out = []
+        for i, name in enumerate(INPUTS):
+            c = counts[i]
+            accepted, rejected = int(c[0]), {r: int(x) for r, x in zip(REJECT_REASONS, c[2:])}
+            age, rate = (float(smp[i][3]), float(smp[i][4])) if have[i] else (math.nan, 0.0)
+            total = sum(rejected.values())
+            values = {"age_s": _fmt(age), "rate_hz": _fmt(rate, ".3g"), "accepted": str(accepted),
+                      "rejected": str(total), "steps": str(int(c[1]))}
+            values.update({f"rejected_{r}": str(x) for r, x in rejected.items()})
+            if not have[i]:
+                out.append(InputStatus(name, DiagnosticLevel.STALE, "never received", values))
+            elif age > s.input_timeout_s:
+                out.append(InputStatus(name, DiagnosticLevel.STALE, f"stale: last accepted sample {age:.2f} s ago", values))
+            else:
+                bad = rejected["outlier"] + rejected["non_finite"] + rejected["out_of_range"]
+                level = DiagnosticLevel.WARN if total and bad > 0.05 * max(accepted, 1) else DiagnosticLevel.OK
+                out.append(InputStatus(name, level, f"fresh, {rate:.1f} Hz" + (", many rejected" if level else ""),
+                                       values))
+        return tuple(out)
+
+    def _common_values(self, inputs, counts, snap) -> dict[str, str]:
+        vals = {f"{st.name}_age_s": st.values["age_s"] for st in inputs}
+        # totals here; per-reason counts are in each input's own status
+        vals.update({f"{n}_rejected": str(int(counts[i, 2:].sum())) for i, n in enumerate(INPUTS)})
+        vals.update({"clock_resets": str(snap[0]), "eigen_failures": str(snap[1]),
+                     "warning_active": str(snap[2]).lower()})
+        return vals
+
+    @staticmethod
+    def _point_values(r: CycleResult) -> dict[str, str]:
+        return {"speed_mps": _fmt(r.speed_mps), "accel_mps2": _fmt(r.accel_mps2),
+                "grade_percent": _fmt(100 * math.tan(r.grade_rad)), "payload_t": _fmt(r.payload_kg / 1000)}
+
+    def _text_empty(self, r, kind, exc, smp, have, counts, snap, s) -> tuple:
+        inputs = self._input_statuses(smp, have, counts, s)
+        opv: dict[str, str] = {}
+        if kind == _STALE:
+            why = "; ".join(f"{st.name} {st.message}" for st in inputs if st.level == DiagnosticLevel.STALE)
+            message = f"STALE: {why}"
+        elif kind == _STANDSTILL:
+            message = (f"INFEASIBLE: standstill (speed {r.speed_mps:.2f} m/s): no power hop possible, "
+                       "model not applicable")
+            opv = self._point_values(r)
+        else:
+            message = f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})"
+        values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name, **opv,
+                  **self._common_values(inputs, counts, snap)}
+        return (), message, values, inputs
+
+    def _op_values(self, r, rows, k) -> dict[str, str]:
+        op, vp = rows["v"].op, rows["vp"]
+        return {**self._point_values(r), "mass_kg": _fmt(float(np.asarray(vp.mass_kg)[k])),
+                "load_front_n": _fmt(float(op.load_front_n[k])), "load_rear_n": _fmt(float(op.load_rear_n[k])),
+                "mu": _fmt(float(op.mu[k])), "slip": _fmt(float(op.slip[k])), "power_w": _fmt(float(op.power_w[k]))}
+
+    def _text_infeasible(self, r, flags, rows, k, smp, have, counts, snap, s) -> tuple:
+        flags = Feasibility(flags)
+        inputs = self._input_statuses(smp, have, counts, s)
+        if flags & Feasibility.INVALID_INPUT:
+            message = "ERROR: non-finite model matrices or eigenvalues; verdict withheld"
+        elif flags & Feasibility.BELOW_MIN_SPEED:
+            message = f"INFEASIBLE: standstill ({flags.describe()}): no power hop possible, model not applicable"
+        else:
+            message = f"INFEASIBLE: {flags.describe()} at this operating point: model not applicable"
+        values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name,
+                  **self._op_values(r, rows, k), **self._common_values(inputs, counts, snap)}
+        return (), message, values, inputs
+
+    def _text_verdict(self, r, flags, clipped, rows, k, smp, have, counts, snap, s) -> tuple:
+        flags = Feasibility(flags)
+        v = rows["v"]
+        inputs = self._input_statuses(smp, have, counts, s)
+        modes = self._modes(rows["A"][k], r.payload_kg)
+        message = self._message(r.verdict, r.raw_class, r.margin, modes, r.growth_rate_per_s, r.max_safe_speed_mps,
+                                flags, float(v.op.power_w[k]), s)
+        values = {"margin": _fmt(r.margin), "robust_margin": _fmt(r.robust_margin), "zeta_min": _fmt(r.zeta_min),
+                  "zeta_sm": _fmt(s.zeta_sm), "raw_class": r.raw_class.name, "frequency_hz": _fmt(r.frequency_hz),
+                  "growth_rate_per_s": _fmt(r.growth_rate_per_s), "D": _fmt(float(v.D[k])),
+                  "H_hat": _fmt(float(v.H_hat[k])), "max_safe_speed_mps": _fmt(r.max_safe_speed_mps),
+                  **self._op_values(r, rows, k), **self._common_values(inputs, counts, snap)}
+        if clipped:
+            values["accel_clipped"] = "true"
+            message += (f"; speed-rate estimate beyond +-{MAX_ACCEL_MPS2:g} m/s^2 (clipped): check the speed "
+                        "sensor")
+        return modes, message, values, inputs
+
+    def _modes(self, A: np.ndarray, payload_kg: float) -> tuple[Mode, ...]:
+        """Label the case's oscillatory modes and attach their passive damping ratios."""
+        w, vec = np.linalg.eig(A)
+        active = label_modes(w, vec, 0.5 * self.truck.wheelbase_m)
+        passive = self._passive_modes(payload_kg)
+        out = []
+        for sv, label in active:
             same = [p for p, lab in passive if lab == label] or [p for p, _ in passive]
-            p = min(same, key=lambda p: abs(p.imag - s.imag)) if same else complex(math.nan)
-            out.append(Mode(s.real, s.imag, float(damping_ratio(s)), s.imag / (2 * math.pi),
+            p = min(same, key=lambda p: abs(p.imag - sv.imag)) if same else complex(math.nan)
+            out.append(Mode(sv.real, sv.imag, float(damping_ratio(sv)), sv.imag / (2 * math.pi),
                             float(damping_ratio(p)), label))
         return tuple(sorted(out, key=lambda m: m.zeta))
 
-    def _passive_modes(self, vp: VehicleParams, payload_kg: float) -> list[tuple[complex, str]]:
+    def _passive_modes(self, payload_kg: float) -> list[tuple[complex, str]]:
         """Tyre-only modes of the truck at this payload, to the nearest tonne (well inside the payload
         sensor's noise), cached: they change only with the load."""
         key = float(round(payload_kg / 1000.0))
@@ -437,8 +603,7 @@ class Monitor:
             cached = self._passive_cache = (key, label_modes(pw, pvec, 0.5 * self.truck.wheelbase_m))
         return cached[1]
 
-    def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w) -> tuple[DiagnosticLevel, str]:
-        s = self.settings
+    def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w, s) -> str:
         m = modes[0] if modes else None
         if m is None:
             desc, cause = "no oscillatory mode", ""
@@ -459,27 +624,12 @@ class Monitor:
         if verdict == StabilityClass.UNSTABLE:
             now = f"power hop grows at {growth:.3f} 1/s" if raw == StabilityClass.UNSTABLE else \
                 f"held: was growing within the last {s.exit_cycles} cycles (margin now {margin:+.3f})"
-            level, msg = DiagnosticLevel.ERROR, f"UNSTABLE: {now}; {desc}; cut power or speed"
+            msg = f"UNSTABLE: {now}; {desc}; cut power or speed"
         elif verdict == StabilityClass.POTENTIALLY_UNSTABLE:
-            level, msg = DiagnosticLevel.WARN, f"POTENTIALLY_UNSTABLE: margin {margin:+.3f}; {desc}; {cause}"
+            msg = f"POTENTIALLY_UNSTABLE: margin {margin:+.3f}; {desc}; {cause}"
         else:
-            level, msg = DiagnosticLevel.OK, f"STABLE: margin {margin:+.3f}; least damped {desc}"
+            msg = f"STABLE: margin {margin:+.3f}; least damped {desc}"
         if flags & Feasibility.POWER_LIMIT:
-            level = max(level, DiagnosticLevel.WARN)
             msg += (f"; power {power_w / 1e6:.2f} MW exceeds the rated {self.truck.power_max_w / 1e6:.2f} MW: "
                     "check the config or the speed/grade/payload sensors")
-        return level, msg
-
-    def _common_values(self, inputs) -> dict[str, str]:
-        vals = {f"{s.name}_age_s": s.values["age_s"] for s in inputs}
-        # totals here; per-reason counts are in each input's own status
-        vals.update({f"{n}_rejected": str(sum(f.rejected.values())) for n, f in self.filters.items()})
-        vals.update({"clock_resets": str(self.clock_resets), "eigen_failures": str(self.eigen_failures),
-                     "warning_active": str(self.hysteresis.active).lower()})
-        return vals
-
-    def _empty(self, now, cls, level, message, inputs, samples, opv=None) -> CycleResult:
-        nan = math.nan
-        values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": cls.name,
-                  **(opv or {}), **self._common_values(inputs)}
-        return CycleResult(now, cls, cls, nan, nan, nan, nan, nan, nan, (), level, message, values, inputs)
+        return msg

@@ -43,6 +43,46 @@ class Feasibility(enum.IntFlag):
         return ", ".join(text for flag, text in names.items() if self & flag)
 
 
+# ---------------------------------------------------------------- the equations
+# Plain arithmetic on floats or arrays alike: the vectorised ``operating_point`` below and the
+# compiled per-cycle kernels (``margins``) call these very functions, so the equations exist once.
+
+def equilibrium(W, m, ax, cb, sb, a, b, h, h_f, h_r, rho):
+    """F_r0, N_f0, N_r0 (model.md §2); grade plus d'Alembert force: W sin(beta) -> W sin(beta) + m a_x."""
+    along = W * sb + m * ax
+    F_r = along + rho * W * cb  # F_r0 = W (sin b + rho cos b)
+    denom = a + b + (h_r - h_f) * rho
+    N_f = (W * b * cb - h * along - (h - h_r) * rho * W * cb) / denom
+    N_r = (W * a * cb + h * along + (h - h_f) * rho * W * cb) / denom
+    return F_r, N_f, N_r
+
+
+def traction(F_r, N_r, n_rear, rubber_constant, width, diameter, rho):
+    """Zoz-Brixius per rear tyre (model.md §2): wheel numeric C, mu_r0, the slip log argument, mu_max."""
+    R_r = N_r / n_rear
+    C = rubber_constant * width * diameter / R_r
+    mu = F_r / N_r
+    log_arg = 1.0 - (mu - rho) / TRACTION_ASYMPTOTE
+    mu_max = TRACTION_ASYMPTOTE * (1.0 - np.exp(-C)) + rho
+    return C, mu, log_arg, mu_max
+
+
+def traction_ok(mu, mu_max, log_arg):
+    """mu_r0 is on the traction curve (below its maximum, with a real slip)."""
+    return (mu <= mu_max) & (log_arg > 0)
+
+
+def slip(log_arg, C):
+    """s_r0 from mu_g(s) = mu_r0 and lambda_r = dmu/ds at s_r0 (model.md §2)."""
+    s = -np.log(log_arg) / C
+    return s, TRACTION_ASYMPTOTE * C * np.exp(-C * s)
+
+
+def wheel_speed(V, r_r, s):
+    """omega_r0 = V / (r_r (1 - s_r0))."""
+    return V / (r_r * (1.0 - s))
+
+
 def grade_percent_to_rad(grade_percent: ArrayLike) -> NDArray[np.float64]:
     """Road grade G % to angle: beta = atan(G/100) (model.md §2; our stated choice)."""
     return np.arctan(np.asarray(grade_percent, dtype=np.float64) / 100.0)
@@ -84,12 +124,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     W = m * GRAVITY_MPS2
     h_f, h_r = h - r_f, h - r_r
     cb, sb = np.cos(beta), np.sin(beta)
-    # Grade plus d'Alembert force: W sin(beta) -> W sin(beta) + m a_x (model.md §2 extension)
-    along = W * sb + m * ax
-    F_r = along + rho * W * cb  # F_r0 = W (sin b + rho cos b)
-    denom = a + b + (h_r - h_f) * rho
-    N_f = (W * b * cb - h * along - (h - h_r) * rho * W * cb) / denom
-    N_r = (W * a * cb + h * along + (h - h_f) * rho * W * cb) / denom
+    F_r, N_f, N_r = equilibrium(W, m, ax, cb, sb, a, b, h, h_f, h_r, rho)
 
     finite = np.isfinite(V) & np.isfinite(beta) & np.isfinite(ax) & np.isfinite(N_f) & np.isfinite(N_r)
     invalid = ~finite
@@ -100,16 +135,12 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
 
     # Zoz-Brixius traction per rear tyre, only where the rear axle carries load.
     N_r_safe = np.where(ok_load, N_r, 1.0)
-    R_r = N_r_safe / vp.n_rear
-    C = vp.rubber_constant_n_per_m2 * vp.tyre_width_m * vp.tyre_diameter_m / R_r
-    mu = F_r / N_r_safe
-    log_arg = 1.0 - (mu - rho) / TRACTION_ASYMPTOTE
-    mu_max = TRACTION_ASYMPTOTE * (1.0 - np.exp(-C)) + rho
-    traction = ok_load & ~((mu <= mu_max) & (log_arg > 0))
-    ok = ok_load & ~traction & ~invalid & ~slow
-    s = -np.log(np.where(ok, log_arg, 1.0)) / C
-    lam = TRACTION_ASYMPTOTE * C * np.exp(-C * s)  # dmu/ds at s_r0
-    omega = V / (r_r * (1.0 - s))
+    C, mu, log_arg, mu_max = traction(F_r, N_r_safe, vp.n_rear, vp.rubber_constant_n_per_m2, vp.tyre_width_m,
+                                      vp.tyre_diameter_m, rho)
+    traction_limit = ok_load & ~traction_ok(mu, mu_max, log_arg)
+    ok = ok_load & ~traction_limit & ~invalid & ~slow
+    s, lam = slip(np.where(ok, log_arg, 1.0), C)
+    omega = wheel_speed(V, r_r, s)
     # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without)
     power = F_r * (r_r * omega if power_includes_slip else V) / vp.efficiency
     over_drive = power > vp.power_max_w
@@ -119,7 +150,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
 
     flags = (front_lift * np.uint8(Feasibility.FRONT_WHEEL_LIFT)
              | rear_lift * np.uint8(Feasibility.REAR_WHEEL_LIFT)
-             | traction * np.uint8(Feasibility.TRACTION_LIMIT)
+             | traction_limit * np.uint8(Feasibility.TRACTION_LIMIT)
              | power_limit * np.uint8(Feasibility.POWER_LIMIT)
              | invalid * np.uint8(Feasibility.INVALID_INPUT)
              | slow * np.uint8(Feasibility.BELOW_MIN_SPEED)).astype(np.uint8)

@@ -1,0 +1,239 @@
+"""The monitor's per-cycle margins, compiled: safe-speed scan and robust margin (model.md §2-§4).
+
+Each cycle the monitor asks about many variants of its operating point: the
+steady speeds of the scan (``max_safe_speed``) and the members of the
+uncertainty set (``robust_margin``). Both run here through the core's own
+equations (``operating_point.equilibrium/traction/slip/wheel_speed``,
+``dynamics.traction_coupling/damping_entries/stiffness_entries``) compiled for
+scalars, and the eigenvalue-free tests of ``fastclass`` in branch-free form, so
+each loop over variants is straight arithmetic that runs in SIMD lanes.
+
+The node (one cycle at a time) and the offline replay (every cycle of a bag)
+call these same functions, so their margins agree to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+import numpy as np
+from numba import njit
+
+from . import dynamics, operating_point
+from .fastclass import hurwitz5_all, hurwitz10_all, quintic_entries, rotated
+from .operating_point import MIN_SPEED_MPS
+from .truck import GRAVITY_MPS2, VehicleParams
+
+__all__ = ["VP_FIELDS", "vehicle_rows", "safe_scan", "robust_worst_zeta", "member_multipliers", "cycle_margins"]
+
+VP_FIELDS = tuple(f.name for f in fields(VehicleParams))
+(_M, _I, _A, _B, _H, _RF, _RR, _NF, _NR, _KF, _KR, _CF, _CR, _W, _D, _RHO, _PMAX, _PRET, _EFF,
+ _RUB) = range(len(VP_FIELDS))
+
+_inline = njit(inline="always", error_model="numpy")
+_equilibrium = _inline(operating_point.equilibrium)
+_traction = _inline(operating_point.traction)
+_traction_ok = _inline(operating_point.traction_ok)
+_slip = _inline(operating_point.slip)
+_wheel_speed = _inline(operating_point.wheel_speed)
+_coupling = _inline(dynamics.traction_coupling)
+_damping = _inline(dynamics.damping_entries)
+_stiffness = _inline(dynamics.stiffness_entries)
+
+
+def vehicle_rows(vp: VehicleParams, n: int) -> np.ndarray:
+    """(n, len(VP_FIELDS)) float rows of a VehicleParams whose fields broadcast to (n,)."""
+    return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(getattr(vp, f), dtype=np.float64), (n,))
+                                          for f in VP_FIELDS], axis=-1))
+
+
+@_inline
+def _load_state(v, beta, ax, V, h):
+    """Operating point quantities that do not depend on the tyre springs and dampers (model.md §2):
+    (feasible, F_r0, N_f0, N_r0, mu, s, lambda, h_f, h_r). Power is advisory onboard: not checked."""
+    m, rho = v[_M], v[_RHO]
+    h_f, h_r = h - v[_RF], h - v[_RR]
+    F_r, N_f, N_r = _equilibrium(m * GRAVITY_MPS2, m, ax, math.cos(beta), math.sin(beta), v[_A], v[_B], h, h_f,
+                                 h_r, rho)
+    ok = (math.isfinite(V) and math.isfinite(beta) and math.isfinite(ax) and math.isfinite(N_f)
+          and math.isfinite(N_r) and N_f > 0.0 and N_r > 0.0)
+    C, mu, log_arg, mu_max = _traction(F_r, N_r if ok else 1.0, v[_NR], v[_RUB], v[_W], v[_D], rho)
+    ok = ok and _traction_ok(mu, mu_max, log_arg)
+    s, lam = _slip(log_arg if ok else 1.0, C)
+    return ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r
+
+
+@_inline
+def _monic(m, I, c, k):
+    """Monic quintic b0..b4 (b5 = 1) of det(M s^2 + C s + K) / s."""
+    a0, a1, a2, a3, a4, a5 = quintic_entries(m, I, c[0], c[1], c[3], c[4], c[5], c[6], c[7], c[8],
+                                             k[0], k[1], k[2], k[3], k[4], k[5])
+    inv5 = 1.0 / a5
+    return a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5
+
+
+@_inline
+def _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
+    """No root with zeta <= z (cos table k_d = cos(d asin z)): the rotated product r is Hurwitz."""
+    r = rotated(b0, b1, b2, b3, b4, 1.0, k1, k2, k3, k4, k5)
+    return hurwitz10_all(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10])
+
+
+@njit(cache=True, error_model="numpy")
+def safe_scan(v, beta, speeds, full_pitch, cos_k, clear):
+    """clear[j]: steady speed speeds[j] (m/s, accel 0) at grade beta (rad) is STABLE (margin > 0,
+    i.e. p Hurwitz and no root with zeta <= zeta_SM; model.md §4) and feasible bar power."""
+    h = v[_H]
+    ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, 0.0, speeds[0], h)
+    m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
+    k = _stiffness(v[_KF], v[_KR], a, b, h_f, h_r, rho, mu, mu * h - rho * h_r, N_f, N_r, full_pitch)
+    k1, k2, k3, k4, k5 = cos_k[1], cos_k[2], cos_k[3], cos_k[4], cos_k[5]
+    for j in range(speeds.shape[0]):
+        V = speeds[j]
+        G, Q, e = _coupling(lam, N_r, r_r, _wheel_speed(V, r_r, s), h, h_r, V, mu, rho)
+        c = _damping(v[_CF], v[_CR], a, b, h, h_f, rho, mu, e, G, Q)
+        b0, b1, b2, b3, b4 = _monic(m, I, c, k)
+        clear[j] = (ok & (V >= MIN_SPEED_MPS) & hurwitz5_all(b0, b1, b2, b3, b4, 1.0)
+                    & _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5))
+
+
+def member_multipliers(levels: np.ndarray) -> np.ndarray:
+    """(4, L^4) multipliers of (front tyre stiffness, rear tyre stiffness, tyre damping, I_yy) of the
+    inner members; ``robust_worst_zeta`` pairs each with every CG-height level (member index
+    ih * L^4 + j)."""
+    grid = np.meshgrid(*([levels] * 4), indexing="ij")
+    return np.ascontiguousarray(np.stack([g.ravel() for g in grid]))
+
+
+@njit(cache=True, error_model="numpy")
+def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, iters, B, usable, growing):
+    """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members, by
+    bisection on the rotated Hurwitz test to 2**-iters (``fastclass.worst_zeta``); (NaN, -1) if there
+    is none. ``pivot``: the member tried first (last cycle's answer; -1: none) -- it changes the work,
+    never the result. Marks the growing members (which the test cannot rank) in ``growing``.
+    B (5, n), usable (n,): scratch."""
+    L, n_in = levels.shape[0], inner.shape[1]
+    m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
+    k_f, k_r, c_f, c_r = v[_KF], v[_KR], v[_CF], v[_CR]
+    for ih in range(L):
+        h = v[_H] * levels[ih]
+        ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, ax, V, h)
+        ok = ok and V >= MIN_SPEED_MPS
+        G, Q, e = _coupling(lam, N_r, r_r, _wheel_speed(V, r_r, s), h, h_r, V, mu, rho)
+        base = ih * n_in
+        kf_m, kr_m, c_m, i_m = inner[0], inner[1], inner[2], inner[3]
+        B0, B1, B2, B3, B4 = B[0, base:base + n_in], B[1, base:base + n_in], B[2, base:base + n_in], \
+            B[3, base:base + n_in], B[4, base:base + n_in]
+        for j in range(n_in):  # straight arithmetic: one SIMD loop
+            c = _damping(c_f * c_m[j], c_r * c_m[j], a, b, h, h_f, rho, mu, e, G, Q)
+            k = _stiffness(k_f * kf_m[j], k_r * kr_m[j], a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch)
+            B0[j], B1[j], B2[j], B3[j], B4[j] = _monic(m, I * i_m[j], c, k)
+        for j in range(n_in):
+            stable = hurwitz5_all(B[0, base + j], B[1, base + j], B[2, base + j], B[3, base + j], B[4, base + j], 1.0)
+            usable[base + j] = ok & stable
+            growing[base + j] = ok & (not stable)
+    n = L * n_in
+    # The plain bisection on "some member has zeta <= z" (fastclass.worst_zeta) follows the path of
+    # the least-damped member alone, so it is enough to find that member and bisect it: a
+    # tournament. The first test, at the hint, covers every member in one SIMD pass.
+    z = hint if 0.0 < hint < 1.0 else 0.5
+    hit = np.empty(n, dtype=np.bool_)
+    _sector_hits(B, usable, z, hit)
+    cand = np.empty(n, dtype=np.int64)
+    n_c, n_usable = 0, 0
+    for i in range(n):
+        n_usable += usable[i]
+        if hit[i]:
+            cand[n_c] = i
+            n_c += 1
+    if n_usable == 0:
+        return np.nan, -1
+    lo0, hi0 = 0.0, z
+    if n_c == 0:  # every member is above the hint: the search goes on among all of them
+        lo0, hi0 = z, 1.0
+        for i in range(n):
+            if usable[i]:
+                cand[n_c] = i
+                n_c += 1
+    first = -1
+    for jj in range(n_c):
+        if cand[jj] == pivot:
+            first = jj
+    while True:
+        # pivot: last cycle's least-damped member (usually still the one), else the middle candidate,
+        # so that each round keeps about half whatever the member order
+        mid = first if first >= 0 else n_c // 2
+        first = -1
+        best = cand[mid]
+        cand[mid] = cand[0]
+        lo, hi = lo0, hi0
+        for it in range(iters):
+            z = 0.5 * (lo + hi)
+            k1, k2, k3, k4, k5 = _cos_multiples(z)
+            if _hit(B, best, k1, k2, k3, k4, k5):
+                hi = z
+            else:
+                lo = z
+        # best's zeta is in (lo, hi]; a member at or below lo is less damped, else best's path is the answer
+        n_next = 0
+        k1, k2, k3, k4, k5 = _cos_multiples(lo)
+        for jj in range(1, n_c):
+            i = cand[jj]
+            if _hit(B, i, k1, k2, k3, k4, k5):
+                cand[n_next] = i
+                n_next += 1
+        if n_next == 0:
+            return hi, best
+        n_c = n_next
+
+
+@_inline
+def _cos_multiples(z):
+    """cos(d phi), d = 1..5, phi = asin(z): cos phi = sqrt(1 - z^2), then Chebyshev's recurrence."""
+    c1 = math.sqrt(1.0 - z * z)
+    c2 = 2.0 * c1 * c1 - 1.0
+    c3 = 2.0 * c1 * c2 - c1
+    c4 = 2.0 * c1 * c3 - c2
+    return c1, c2, c3, c4, 2.0 * c1 * c4 - c3
+
+
+@_inline
+def _hit(B, i, k1, k2, k3, k4, k5):
+    """Member i has a root with zeta <= z (k: ``_cos_multiples(z)``)."""
+    return not _sector_clear(B[0, i], B[1, i], B[2, i], B[3, i], B[4, i], k1, k2, k3, k4, k5)
+
+
+@njit(cache=True, error_model="numpy")
+def _sector_hits(B, usable, z, hit):
+    k1, k2, k3, k4, k5 = _cos_multiples(z)
+    for i in range(B.shape[1]):
+        hit[i] = usable[i] and not _sector_clear(B[0, i], B[1, i], B[2, i], B[3, i], B[4, i], k1, k2, k3, k4, k5)
+
+
+@njit(cache=True, error_model="numpy")
+def cycle_margins(vrows, beta, ax, V, feasible, hint, scan, cos_k, levels, inner, full_pitch, iters, pivot,
+                  first_unclear, worst_zeta, any_growing, B, usable, growing):
+    """Per cycle r (in order): the index of the first scan speed not clear (len(scan): all clear;
+    -1: not feasible) and the robust set's least zeta (``robust_worst_zeta``, seeded with
+    ``hint[r]``; ``pivot[0]`` carries the least-damped member from cycle to cycle)."""
+    clear = np.empty(scan.shape[0], dtype=np.bool_)
+    for r in range(vrows.shape[0]):
+        any_growing[r] = False
+        if not feasible[r]:
+            first_unclear[r], worst_zeta[r] = -1, np.nan
+            continue
+        safe_scan(vrows[r], beta[r], scan, full_pitch, cos_k, clear)
+        idx = scan.shape[0]
+        for j in range(scan.shape[0]):
+            if not clear[j]:
+                idx = j
+                break
+        first_unclear[r] = idx
+        z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, hint[r], pivot[0], iters,
+                                   B, usable, growing)
+        if arg >= 0:
+            pivot[0] = arg
+        worst_zeta[r] = z
+        for i in range(growing.shape[0]):
+            any_growing[r] = any_growing[r] or growing[i]
