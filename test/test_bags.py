@@ -56,6 +56,50 @@ def rle(seq):
     return out
 
 
+def _node_style(name: str):
+    """The bag fed the way the node feeds its monitor: feed per message, step per tick."""
+    from hop_monitor.bags import read_inputs
+    from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
+    from hop_monitor.truck import load_truck
+
+    truck, params = load_truck(SHIPPED[name])
+    msgs, _ = read_inputs(BAGS / name, params)
+    mon = Monitor(truck, MonitorSettings.from_params(params))
+    period = int(round(1e9 / params["monitor.rate_hz"]))
+    t0 = int(msgs.receive_ns[0])
+    n = (int(msgs.receive_ns[-1]) - t0) // period + 1
+    out, k = [], 0
+    for c in range(n):
+        tick = t0 + c * period
+        while k < len(msgs) and msgs.receive_ns[k] <= tick:
+            rs = int(msgs.receive_ns[k]) * 1e-9
+            st = msgs.stamp_s[k]
+            mon.feed(INPUTS[msgs.which[k]], rs if np.isnan(st) else float(st), float(msgs.value_si[k]), rs)
+            k += 1
+        out.append(mon.step(tick * 1e-9))
+    return out
+
+
+@pytest.mark.parametrize("name", ["synth/noisy_sensors", "synth/sensor_dropout", "synth/unstable",
+                                  "live/steep_loaded_descent"])
+def test_offline_replay_is_the_node_path_to_the_bit(name):
+    """bags.replay (filters over the whole bag, the model in batches of cycles) gives, cycle by cycle,
+    exactly what feed/step per message and tick give (the node's path): every number, the text too."""
+    offline = replayed(name).results
+    live = _node_style(name)
+    assert len(offline) == len(live) > 100
+    nums = ("time_s", "margin", "robust_margin", "zeta_min", "frequency_hz", "growth_rate_per_s",
+            "max_safe_speed_mps", "speed_mps", "accel_mps2", "grade_rad", "payload_kg")
+    for a, b in zip(offline, live):
+        assert (a.verdict, a.raw_class, a.level) == (b.verdict, b.raw_class, b.level)
+        np.testing.assert_array_equal([getattr(a, f) for f in nums], [getattr(b, f) for f in nums])
+    for a, b in list(zip(offline, live))[::25]:  # the text, built on demand, on a sample of cycles
+        assert (a.message, a.values, a.inputs) == (b.message, b.values, b.inputs)
+        assert [m.as_row() for m in a.modes] == [m.as_row() for m in b.modes]
+    kinds = {r.verdict.name for r in offline}
+    assert len(kinds) >= 2, kinds
+
+
 def test_shipped_bags_stay_small():
     total = sum(f.stat().st_size for f in BAGS.rglob("*") if f.is_file())
     assert total < 5 * 1024 * 1024

@@ -1,0 +1,79 @@
+"""Compiled per-cycle margins (margins.py) against the vectorised core and the reference bisection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hop_monitor.fastclass import cos_table, worst_zeta
+from hop_monitor.margins import member_multipliers, robust_worst_zeta, safe_scan, vehicle_rows
+from hop_monitor.stability import ModelOptions, StabilityClass, finish, prepare
+from hop_monitor.truck import load_truck
+
+OPTS = ModelOptions(power_limit_infeasible=False)
+LEVELS = np.linspace(0.85, 1.15, 3)
+
+
+def _random_points(n, seed):
+    rng = np.random.default_rng(seed)
+    return [(rng.uniform(0, 240e3), rng.uniform(-0.2, 0.2), rng.uniform(0.5, 17.0), rng.uniform(-1.5, 1.5))
+            for _ in range(n)]
+
+
+@pytest.mark.parametrize("full_pitch", [False, True])
+def test_safe_scan_classifies_each_speed_as_the_core_does(full_pitch):
+    truck, _ = load_truck()
+    opts = ModelOptions(full_pitch=full_pitch, power_limit_infeasible=False)
+    speeds = np.linspace(8 / 3.6, 15.64, 128)
+    clear = np.empty(speeds.size, np.bool_)
+    n_clear = 0
+    for payload, grade, _, _ in _random_points(150, 1):
+        vp = truck.at_payload(payload)
+        safe_scan(vehicle_rows(vp, 1)[0], grade, speeds, full_pitch, cos_table(0.05), clear)
+        core = prepare(vp, speeds, grade, 0.0, opts).fast_class() == StabilityClass.STABLE
+        np.testing.assert_array_equal(clear, core)
+        # and the eigenvalue route agrees: clear <=> margin > 0
+        margin = finish(prepare(vp, speeds, grade, 0.0, opts)).margin
+        np.testing.assert_array_equal(clear, np.nan_to_num(margin, nan=-1.0) > 0)
+        n_clear += clear.sum()
+    assert 0 < n_clear < 150 * speeds.size  # both outcomes occur
+
+
+def _members(vp, f):
+    return vp.replace(k_front_n_per_m=vp.k_front_n_per_m * f[:, 0], k_rear_n_per_m=vp.k_rear_n_per_m * f[:, 1],
+                      c_front_n_s_per_m=vp.c_front_n_s_per_m * f[:, 2], c_rear_n_s_per_m=vp.c_rear_n_s_per_m * f[:, 2],
+                      iyy_kg_m2=vp.iyy_kg_m2 * f[:, 3], h_m=vp.h_m * f[:, 4])
+
+
+def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
+    """Same answer as fastclass.worst_zeta over the core's member matrices, whatever member is tried first;
+    and within the bisection resolution of the least eigenvalue-route zeta of the set."""
+    truck, _ = load_truck()
+    inner = member_multipliers(LEVELS)
+    unc = np.array([(*inner[:, j], LEVELS[ih]) for ih in range(3) for j in range(inner.shape[1])])
+    n = len(unc)
+    B, usable, growing = np.empty((5, n)), np.empty(n, np.bool_), np.empty(n, np.bool_)
+    checked = 0
+    for payload, grade, speed, accel in _random_points(60, 2):
+        vp = truck.at_payload(payload)
+        p = prepare(_members(vp, unc), speed, grade, accel, OPTS)
+        f = np.flatnonzero(p.feasible)
+        hint = float(finish(prepare(vp, speed, grade, accel, OPTS)).zeta_min) + 1e-12
+        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False, hint, pivot,
+                                     28, B, usable, growing)[0] for pivot in (-1, 0, 121, 242)}
+        assert len(results) == 1
+        z = results.pop()
+        if f.size == 0:
+            assert math.isnan(z)
+            continue
+        ref, ref_growing = worst_zeta(p.mx.mass_diag[f], p.mx.damping[f], p.mx.stiffness[f], hint=hint)
+        np.testing.assert_array_equal(growing[f], ref_growing)
+        if ref_growing.all():
+            continue
+        assert z == ref
+        exact = np.nanmin(finish(p.take(f[~ref_growing])).zeta_min)
+        assert exact <= z <= exact + 2.0**-27
+        checked += 1
+    assert checked > 30
