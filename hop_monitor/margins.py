@@ -106,45 +106,83 @@ def member_multipliers(levels: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.stack([g.ravel() for g in grid]))
 
 
-@njit(cache=True, error_model="numpy")
-def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, iters, B, usable, growing):
-    """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members, by
-    bisection on the rotated Hurwitz test to 2**-iters (``fastclass.worst_zeta``); (NaN, -1) if there
-    is none. ``pivot``: the member tried first (last cycle's answer; -1: none) -- it changes the work,
-    never the result. Marks the growing members (which the test cannot rank) in ``growing``.
-    B (5, n), usable (n,): scratch."""
-    L, n_in = levels.shape[0], inner.shape[1]
-    m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
-    k_f, k_r, c_f, c_r = v[_KF], v[_KR], v[_CF], v[_CR]
-    for ih in range(L):
+_LEVEL_FIELDS = 10  # per CG-height level: feasible, h, h_f, h_r, mu, e, G, Q, N_f, N_r
+
+
+@_inline
+def _levels_state(v, beta, ax, V, levels, out):
+    """The operating point of each CG-height level of the set (the only uncertain quantity that moves
+    it; model.md §2), and the traction coupling G, Q, e of §3, into out (L, _LEVEL_FIELDS)."""
+    r_r, rho = v[_RR], v[_RHO]
+    for ih in range(levels.shape[0]):
         h = v[_H] * levels[ih]
         ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, ax, V, h)
-        ok = ok and V >= MIN_SPEED_MPS
         G, Q, e = _coupling(lam, N_r, r_r, _wheel_speed(V, r_r, s), h, h_r, V, mu, rho)
-        base = ih * n_in
-        kf_m, kr_m, c_m, i_m = inner[0], inner[1], inner[2], inner[3]
-        B0, B1, B2, B3, B4 = B[0, base:base + n_in], B[1, base:base + n_in], B[2, base:base + n_in], \
-            B[3, base:base + n_in], B[4, base:base + n_in]
-        for j in range(n_in):  # straight arithmetic: one SIMD loop
-            c = _damping(c_f * c_m[j], c_r * c_m[j], a, b, h, h_f, rho, mu, e, G, Q)
-            k = _stiffness(k_f * kf_m[j], k_r * kr_m[j], a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch)
-            B0[j], B1[j], B2[j], B3[j], B4[j] = _monic(m, I * i_m[j], c, k)
+        out[ih, 0] = 1.0 if ok and V >= MIN_SPEED_MPS else 0.0
+        out[ih, 1], out[ih, 2], out[ih, 3], out[ih, 4], out[ih, 5] = h, h_f, h_r, mu, e
+        out[ih, 6], out[ih, 7], out[ih, 8], out[ih, 9] = G, Q, N_f, N_r
+
+
+@_inline
+def _member_b(m, I, a, b, rho, k_f, k_r, c_f, c_r, h, h_f, h_r, mu, e, G, Q, N_f, N_r, full_pitch, mkf, mkr, mc, mI):
+    """Monic quintic b0..b4 of a member: tyre stiffness (front, rear), damping and I_yy scaled."""
+    c = _damping(c_f * mc, c_r * mc, a, b, h, h_f, rho, mu, e, G, Q)
+    k = _stiffness(k_f * mkf, k_r * mkr, a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch)
+    return _monic(m, I * mI, c, k)
+
+
+@_inline
+def _member(v, lvl, inner, full_pitch, ih, j):
+    """Monic quintic b0..b4 of member (ih, j)."""
+    return _member_b(v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_KF], v[_KR], v[_CF], v[_CR], lvl[ih, 1], lvl[ih, 2],
+                     lvl[ih, 3], lvl[ih, 4], lvl[ih, 5], lvl[ih, 6], lvl[ih, 7], lvl[ih, 8], lvl[ih, 9], full_pitch,
+                     inner[0, j], inner[1, j], inner[2, j], inner[3, j])
+
+
+@njit(cache=True, error_model="numpy")
+def _member_pass(v, lvl, inner, full_pitch, z, code):
+    """Every member at once (one SIMD loop per level): code = 1 usable (feasible, not growing),
+    2 growing, 4 has a root with zeta <= z."""
+    n_in = inner.shape[1]
+    k1, k2, k3, k4, k5 = _cos_multiples(z)
+    m, I, a, b, rho, k_f, k_r, c_f, c_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_KF], v[_KR], v[_CF], v[_CR]
+    kf_m, kr_m, c_m, i_m = inner[0], inner[1], inner[2], inner[3]
+    for ih in range(lvl.shape[0]):
+        ok = lvl[ih, 0] > 0.0
+        h, h_f, h_r, mu, e, G, Q, N_f, N_r = (lvl[ih, 1], lvl[ih, 2], lvl[ih, 3], lvl[ih, 4], lvl[ih, 5],
+                                              lvl[ih, 6], lvl[ih, 7], lvl[ih, 8], lvl[ih, 9])
+        out = code[ih * n_in:(ih + 1) * n_in]
         for j in range(n_in):
-            stable = hurwitz5_all(B[0, base + j], B[1, base + j], B[2, base + j], B[3, base + j], B[4, base + j], 1.0)
-            usable[base + j] = ok & stable
-            growing[base + j] = ok & (not stable)
+            b0, b1, b2, b3, b4 = _member_b(m, I, a, b, rho, k_f, k_r, c_f, c_r, h, h_f, h_r, mu, e, G, Q, N_f, N_r,
+                                           full_pitch, kf_m[j], kr_m[j], c_m[j], i_m[j])
+            stable = hurwitz5_all(b0, b1, b2, b3, b4, 1.0)
+            hit = not _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5)
+            out[j] = np.int8(ok & stable) + np.int8(2) * np.int8(ok & (not stable)) \
+                + np.int8(4) * np.int8(ok & stable & hit)
+
+
+@njit(cache=True, error_model="numpy")
+def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, iters, code, growing):
+    """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members, by
+    bisection on the rotated Hurwitz test to 2**-iters (``fastclass.worst_zeta``); (NaN, -1) if there
+    is none. Member ih * L^4 + j: CG height x levels[ih], the rest x inner[:, j]. ``pivot``: the member
+    tried first (last cycle's answer; -1: none) -- it changes the work, never the result. Marks the
+    growing members (which the test cannot rank) in ``growing``. code (n,) int8: scratch."""
+    L, n_in = levels.shape[0], inner.shape[1]
     n = L * n_in
+    lvl = np.empty((L, _LEVEL_FIELDS))
+    _levels_state(v, beta, ax, V, levels, lvl)
     # The plain bisection on "some member has zeta <= z" (fastclass.worst_zeta) follows the path of
     # the least-damped member alone, so it is enough to find that member and bisect it: a
     # tournament. The first test, at the hint, covers every member in one SIMD pass.
     z = hint if 0.0 < hint < 1.0 else 0.5
-    hit = np.empty(n, dtype=np.bool_)
-    _sector_hits(B, usable, z, hit)
+    _member_pass(v, lvl, inner, full_pitch, z, code)
     cand = np.empty(n, dtype=np.int64)
     n_c, n_usable = 0, 0
     for i in range(n):
-        n_usable += usable[i]
-        if hit[i]:
+        growing[i] = (code[i] & 2) != 0
+        n_usable += code[i] & 1
+        if code[i] & 4:
             cand[n_c] = i
             n_c += 1
     if n_usable == 0:
@@ -153,7 +191,7 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, it
     if n_c == 0:  # every member is above the hint: the search goes on among all of them
         lo0, hi0 = z, 1.0
         for i in range(n):
-            if usable[i]:
+            if code[i] & 1:
                 cand[n_c] = i
                 n_c += 1
     first = -1
@@ -167,20 +205,23 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, it
         first = -1
         best = cand[mid]
         cand[mid] = cand[0]
+        b0, b1, b2, b3, b4 = _member(v, lvl, inner, full_pitch, best // n_in, best % n_in)
         lo, hi = lo0, hi0
         for it in range(iters):
             z = 0.5 * (lo + hi)
             k1, k2, k3, k4, k5 = _cos_multiples(z)
-            if _hit(B, best, k1, k2, k3, k4, k5):
-                hi = z
-            else:
+            if _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
                 lo = z
+            else:
+                hi = z
         # best's zeta is in (lo, hi]; a member at or below lo is less damped, else best's path is the answer
+        if n_c == 1:
+            return hi, best
+        _member_pass(v, lvl, inner, full_pitch, lo, code)
         n_next = 0
-        k1, k2, k3, k4, k5 = _cos_multiples(lo)
         for jj in range(1, n_c):
             i = cand[jj]
-            if _hit(B, i, k1, k2, k3, k4, k5):
+            if code[i] & 4:
                 cand[n_next] = i
                 n_next += 1
         if n_next == 0:
@@ -198,22 +239,9 @@ def _cos_multiples(z):
     return c1, c2, c3, c4, 2.0 * c1 * c4 - c3
 
 
-@_inline
-def _hit(B, i, k1, k2, k3, k4, k5):
-    """Member i has a root with zeta <= z (k: ``_cos_multiples(z)``)."""
-    return not _sector_clear(B[0, i], B[1, i], B[2, i], B[3, i], B[4, i], k1, k2, k3, k4, k5)
-
-
-@njit(cache=True, error_model="numpy")
-def _sector_hits(B, usable, z, hit):
-    k1, k2, k3, k4, k5 = _cos_multiples(z)
-    for i in range(B.shape[1]):
-        hit[i] = usable[i] and not _sector_clear(B[0, i], B[1, i], B[2, i], B[3, i], B[4, i], k1, k2, k3, k4, k5)
-
-
 @njit(cache=True, error_model="numpy")
 def cycle_margins(vrows, beta, ax, V, feasible, hint, scan, cos_k, levels, inner, full_pitch, iters, pivot,
-                  first_unclear, worst_zeta, any_growing, B, usable, growing):
+                  first_unclear, worst_zeta, any_growing, code, growing):
     """Per cycle r (in order): the index of the first scan speed not clear (len(scan): all clear;
     -1: not feasible) and the robust set's least zeta (``robust_worst_zeta``, seeded with
     ``hint[r]``; ``pivot[0]`` carries the least-damped member from cycle to cycle)."""
@@ -231,7 +259,7 @@ def cycle_margins(vrows, beta, ax, V, feasible, hint, scan, cos_k, levels, inner
                 break
         first_unclear[r] = idx
         z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, hint[r], pivot[0], iters,
-                                   B, usable, growing)
+                                   code, growing)
         if arg >= 0:
             pivot[0] = arg
         worst_zeta[r] = z

@@ -284,8 +284,8 @@ class Monitor:
 
     def _warm_up(self) -> None:
         """Load the compiled kernels now, not in the first cycle (a first call costs ~0.5 s)."""
-        pre = (0.0, _EVAL, 5.0, 0.0, 0.0, 0.0, False, None, None, None)
-        self._evaluate([pre, pre])
+        two = np.array([5.0, 8.0])
+        self._evaluate(two, np.zeros(2), np.zeros(2), np.zeros(2))
         self._pivot[0] = -1
 
     # ------------------------------------------------------------ settings
@@ -307,7 +307,7 @@ class Monitor:
         n_in = self._inner.shape[1]
         self._unc = np.array([(*self._inner[:, j], lv[ih]) for ih in range(len(lv)) for j in range(n_in)])
         n = len(self._unc)
-        self._scratch = (np.empty((5, n)), np.empty(n, np.bool_), np.empty(n, np.bool_))
+        self._scratch = (np.empty(n, np.int8), np.empty(n, np.bool_))
         self._pivot = np.full(1, -1, dtype=np.int64)
         # from the reference study's lowest speed, 8 km/h (model.md §5), to the top speed
         self._scan = np.linspace(min(8.0 / 3.6, s.top_speed_mps), s.top_speed_mps, s.safe_speed_steps)
@@ -340,10 +340,12 @@ class Monitor:
         if self._last_now is not None and now_s < self._last_now - BACKWARD_JUMP_S:
             self.clock_jumped_back(now_s)
         self._last_now = now_s
-        smp = np.zeros((len(INPUTS), len(SAMPLE_FIELDS)))
-        have = np.array([sample_estimate(f.state, f.params, now_s, smp[i]) for i, f in enumerate(self.filters.values())])
-        pre = self._decide(now_s, smp.tolist(), have.tolist(), np.stack([f.counts for f in self.filters.values()]))
-        return self._conclude(pre, self._evaluate([pre]) if pre[1] == _EVAL else None, 0)
+        fs = list(self.filters.values())
+        smp = np.zeros((1, len(fs), len(SAMPLE_FIELDS)))
+        have = np.zeros((1, len(fs)), dtype=np.bool_)
+        for i, f in enumerate(fs):
+            have[0, i] = sample_estimate(f.state, f.params, now_s, smp[0, i])
+        return self._cycles(np.array([now_s]), smp, have, np.stack([f.counts for f in fs])[None])[0]
 
     def run_offline(self, which: np.ndarray, stamp_s: np.ndarray, value_si: np.ndarray, receive_s: np.ndarray,
                     tick_s: np.ndarray, tick_end: np.ndarray,
@@ -363,48 +365,58 @@ class Monitor:
                     receive_s, tick_s, tick_end.astype(np.int64), samples, have, snap)
         for i, f in enumerate(fs):
             f.state[:], f.counts[:] = states[i], counts[i]
-        pres = []
-        for c, (t, smp, hv) in enumerate(zip(tick_s.tolist(), samples.tolist(), have.tolist())):
-            pres.append(self._decide(t, smp, hv, snap[c]))
         if n:
             self._last_now = float(tick_s[-1])
-        todo = [c for c, p in enumerate(pres) if p[1] == _EVAL]
-        rows_of: dict[int, tuple[Any, int]] = {}
-        for start in range(0, len(todo), EVAL_CHUNK):
-            chunk = todo[start:start + EVAL_CHUNK]
-            rows = self._evaluate([pres[c] for c in chunk])
-            rows_of.update({c: (rows, k) for k, c in enumerate(chunk)})
+        return self._cycles(tick_s, samples, have, snap, progress)
+
+    def _cycles(self, now: np.ndarray, smp: np.ndarray, have: np.ndarray, counts: np.ndarray,
+                progress: Callable[[int, int], None] | None = None) -> list[CycleResult]:
+        """Cycles at times ``now`` (n,) from the filters' samples smp (n, inputs, SAMPLE_FIELDS), have
+        (n, inputs) and counters (n, inputs, COUNT_FIELDS): decide, evaluate (in chunks), conclude."""
+        d = self._decide(now, smp, have)
+        d.update(smp=smp, have=have, counts=counts)
+        todo = np.flatnonzero(d["kind"] == _EVAL)
+        chunk_of, row_of = [-1] * now.size, [0] * now.size
+        chunks = []
+        for start in range(0, todo.size, EVAL_CHUNK):
+            idx = todo[start:start + EVAL_CHUNK]
+            chunks.append(self._evaluate(d["speed"][idx], d["accel"][idx], d["grade"][idx], d["payload"][idx]))
+            for k, c in enumerate(idx.tolist()):
+                chunk_of[c], row_of[c] = len(chunks) - 1, k
             if progress:
-                progress(min(start + EVAL_CHUNK, len(todo)), len(todo))
-        out = []
-        for c, pre in enumerate(pres):
-            rows, k = rows_of.get(c, (None, 0))
-            out.append(self._conclude(pre, rows, k))
-        return out
+                progress(min(start + EVAL_CHUNK, todo.size), todo.size)
+        cols = {key: d[key].tolist() for key in ("now", "kind", "speed", "accel", "grade", "payload", "clipped")}
+        return [self._conclude(d, cols, c, chunks[chunk_of[c]] if chunk_of[c] >= 0 else None, row_of[c])
+                for c in range(now.size)]
 
-    def _decide(self, now: float, smp: np.ndarray, have: np.ndarray, counts: np.ndarray) -> tuple:
-        """Fresh inputs -> the operating point to evaluate, or why there is none (STALE, standstill).
-        smp (inputs, SAMPLE_FIELDS), have (inputs,), counts (inputs, COUNT_FIELDS): the filters now."""
-        self.cycles += 1
-        timeout = self.settings.input_timeout_s
-        sp, gr, pl = smp  # lists of SAMPLE_FIELDS
-        if not (have[0] and have[1] and have[2] and sp[3] <= timeout and gr[3] <= timeout and pl[3] <= timeout):
-            return (now, _STALE, math.nan, math.nan, math.nan, math.nan, False, smp, have, counts)
-        speed = sp[0]
-        accel = sp[1] if self.settings.use_acceleration else 0.0
-        clipped = abs(accel) > MAX_ACCEL_MPS2
-        accel = max(-MAX_ACCEL_MPS2, min(MAX_ACCEL_MPS2, accel))
-        grade = gr[0]
-        payload = min(max(pl[0], 0.0), 1.5 * self.truck.payload_capacity_kg)
-        self.standstill = speed < (STANDSTILL_EXIT_MPS if self.standstill else STANDSTILL_ENTER_MPS)
-        kind = _STANDSTILL if self.standstill and math.isfinite(speed) else _EVAL
-        return (now, kind, speed, accel, grade, payload, clipped, smp, have, counts)
+    def _decide(self, now: np.ndarray, smp: np.ndarray, have: np.ndarray) -> dict[str, np.ndarray]:
+        """Fresh inputs -> the operating point to evaluate, or why there is none (STALE, standstill),
+        for a batch of cycles in time order."""
+        s = self.settings
+        self.cycles += now.size
+        fresh = np.all(have & (smp[..., 3] <= s.input_timeout_s), axis=1)
+        speed = np.where(fresh, smp[:, 0, 0], math.nan)
+        accel = np.where(fresh, smp[:, 0, 1] if s.use_acceleration else 0.0, math.nan)
+        clipped = np.abs(accel) > MAX_ACCEL_MPS2
+        accel = np.clip(accel, -MAX_ACCEL_MPS2, MAX_ACCEL_MPS2)
+        grade = np.where(fresh, smp[:, 1, 0], math.nan)
+        payload = np.minimum(np.maximum(np.where(fresh, smp[:, 2, 0], math.nan), 0.0),
+                             1.5 * self.truck.payload_capacity_kg)
+        kind = np.where(fresh, _EVAL, _STALE)
+        still = self.standstill  # the standstill band moves only with fresh speeds, in time order
+        for c, (v, ok) in enumerate(zip(speed.tolist(), fresh.tolist())):
+            if ok:
+                still = v < (STANDSTILL_EXIT_MPS if still else STANDSTILL_ENTER_MPS)
+                if still and math.isfinite(v):
+                    kind[c] = _STANDSTILL
+        self.standstill = still
+        return {"now": now, "kind": kind, "speed": speed, "accel": accel, "grade": grade, "payload": payload,
+                "clipped": clipped}
 
-    def _evaluate(self, pres: list[tuple]) -> dict[str, Any]:
+    def _evaluate(self, speed: np.ndarray, accel: np.ndarray, grade: np.ndarray, payload: np.ndarray) -> dict[str, Any]:
         """The model for a batch of cycles: one core pass (operating point, matrices, eigenvalues:
         ``stability.prepare/finish``), then the compiled safe-speed scan and robust margin."""
-        speed, accel, grade, payload = (np.array([p[k] for p in pres]) for k in (2, 3, 4, 5))
-        n = len(pres)
+        n = speed.size
         vp = self.truck.at_payload(payload)
         try:
             batch = prepare(vp, speed, grade, accel, self.settings.model_options)
@@ -412,8 +424,9 @@ class Monitor:
         except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
             if n == 1:
                 return {"error": exc}
-            parts = [self._evaluate([p]) for p in pres]  # find the failing cycle(s)
-            return {"parts": parts}
+            # find the failing cycle(s)
+            return {"parts": [self._evaluate(speed[r:r + 1], accel[r:r + 1], grade[r:r + 1], payload[r:r + 1])
+                              for r in range(n)]}
         s = self.settings
         feasible = v.stability_class != StabilityClass.INFEASIBLE
         vrows = vehicle_rows(vp, n)
@@ -435,9 +448,9 @@ class Monitor:
     def _growing_margin(self, vrow, vp: VehicleParams, r: int, speed, accel, grade, zeta_case: float) -> float:
         """Growing members of the robust set cannot be ranked by the Hurwitz test: their margins come
         from their eigenvalues (the core), and are below every non-growing member's."""
-        B, usable, growing = (np.empty_like(x) for x in self._scratch)
+        code, growing = (np.empty_like(x) for x in self._scratch)
         robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch,
-                          zeta_case + 1e-12, -1, 0, B, usable, growing)
+                          zeta_case + 1e-12, -1, 0, code, growing)
         f = self._unc[growing]
         one = VehicleParams(**{name: np.asarray(getattr(vp, name))[..., r] if np.ndim(getattr(vp, name)) else
                                getattr(vp, name) for name in VehicleParams.__dataclass_fields__})
@@ -447,23 +460,24 @@ class Monitor:
                               h_m=one.h_m * f[:, 4])
         return float(np.nanmin(finish(prepare(members, speed, grade, accel, self.settings.model_options)).margin))
 
-    def _conclude(self, pre: tuple, rows: dict[str, Any] | None, k: int) -> CycleResult:
-        """Hysteresis and the cycle's result (its text is built on first use)."""
-        now, kind, speed, accel, grade, payload, clipped, smp, have, counts = pre
+    def _conclude(self, d: dict[str, Any], cols: dict[str, list], c: int, rows: dict[str, Any] | None,
+                  k: int) -> CycleResult:
+        """Hysteresis and cycle c's result (its text is built on first use)."""
+        now, kind, speed, accel, grade, payload = (cols[key][c] for key in ("now", "kind", "speed", "accel", "grade",
+                                                                          "payload"))
         s, nan = self.settings, math.nan
         if rows is not None and "parts" in rows:
             rows, k = rows["parts"][k], 0
-        if kind != _EVAL or rows is None or "error" in rows:
+        if kind != _EVAL or "error" in rows:
             cls = StabilityClass.STALE if kind == _STALE else StabilityClass.INFEASIBLE
             if kind == _EVAL:
                 self.eigen_failures += 1
             self.hysteresis.step(cls, nan)
             level = {_STALE: DiagnosticLevel.STALE, _STANDSTILL: DiagnosticLevel.OK}.get(kind, DiagnosticLevel.ERROR)
             snap = self._snapshot()
-            exc = rows["error"] if kind == _EVAL and rows else None
+            exc = rows["error"] if kind == _EVAL else None
             return CycleResult(now, cls, cls, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
-                               lambda r: self._text_empty(r, kind, exc, smp, have, counts, snap, s))
-        v = rows["v"]
+                               lambda r: self._text_empty(r, kind, exc, d, c, snap, s))
         raw = _CLASSES[rows["cls"][k]]
         flags = rows["flags"][k]  # Feasibility bits as an int (an IntFlag is built only for text)
         if raw == StabilityClass.INFEASIBLE:
@@ -477,7 +491,7 @@ class Monitor:
                 level = DiagnosticLevel.WARN
             snap = self._snapshot()
             return CycleResult(now, raw, raw, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
-                               lambda r: self._text_infeasible(r, flags, rows, k, smp, have, counts, snap, s))
+                               lambda r: self._text_infeasible(r, flags, rows, k, d, c, snap, s))
         num = rows["num"][k]  # margin, robust margin, zeta_min, frequency, growth rate, max safe speed
         margin = num[0]
         verdict = self.hysteresis.step(raw, margin)
@@ -485,15 +499,17 @@ class Monitor:
         if flags & _POWER and level < DiagnosticLevel.WARN:
             level = DiagnosticLevel.WARN
         snap = self._snapshot()
+        clipped = cols["clipped"][c]
         return CycleResult(now, verdict, raw, margin, num[1], num[2], num[3], num[4], num[5], level,
                            speed, accel, grade, payload,
-                           lambda r: self._text_verdict(r, flags, clipped, rows, k, smp, have, counts, snap, s))
+                           lambda r: self._text_verdict(r, flags, clipped, rows, k, d, c, snap, s))
 
     def _snapshot(self) -> tuple[int, int, bool]:
         return self.clock_resets, self.eigen_failures, self.hysteresis.active
 
     # ------------------------------------------------------------ text (built on first use)
-    def _input_statuses(self, smp, have, counts, s: MonitorSettings) -> tuple[InputStatus, ...]:
+    def _input_statuses(self, d, c, s: MonitorSettings) -> tuple[InputStatus, ...]:
+        smp, have, counts = d["smp"][c], d["have"][c], d["counts"][c]
         out = []
         for i, name in enumerate(INPUTS):
             c = counts[i]
@@ -514,7 +530,8 @@ class Monitor:
                                        values))
         return tuple(out)
 
-    def _common_values(self, inputs, counts, snap) -> dict[str, str]:
+    def _common_values(self, inputs, d, c, snap) -> dict[str, str]:
+        counts = d["counts"][c]
         vals = {f"{st.name}_age_s": st.values["age_s"] for st in inputs}
         # totals here; per-reason counts are in each input's own status
         vals.update({f"{n}_rejected": str(int(counts[i, 2:].sum())) for i, n in enumerate(INPUTS)})
@@ -527,8 +544,8 @@ class Monitor:
         return {"speed_mps": _fmt(r.speed_mps), "accel_mps2": _fmt(r.accel_mps2),
                 "grade_percent": _fmt(100 * math.tan(r.grade_rad)), "payload_t": _fmt(r.payload_kg / 1000)}
 
-    def _text_empty(self, r, kind, exc, smp, have, counts, snap, s) -> tuple:
-        inputs = self._input_statuses(smp, have, counts, s)
+    def _text_empty(self, r, kind, exc, d, c, snap, s) -> tuple:
+        inputs = self._input_statuses(d, c, s)
         opv: dict[str, str] = {}
         if kind == _STALE:
             why = "; ".join(f"{st.name} {st.message}" for st in inputs if st.level == DiagnosticLevel.STALE)
@@ -540,7 +557,7 @@ class Monitor:
         else:
             message = f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})"
         values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name, **opv,
-                  **self._common_values(inputs, counts, snap)}
+                  **self._common_values(inputs, d, c, snap)}
         return (), message, values, inputs
 
     def _op_values(self, r, rows, k) -> dict[str, str]:
@@ -549,9 +566,9 @@ class Monitor:
                 "load_front_n": _fmt(float(op.load_front_n[k])), "load_rear_n": _fmt(float(op.load_rear_n[k])),
                 "mu": _fmt(float(op.mu[k])), "slip": _fmt(float(op.slip[k])), "power_w": _fmt(float(op.power_w[k]))}
 
-    def _text_infeasible(self, r, flags, rows, k, smp, have, counts, snap, s) -> tuple:
+    def _text_infeasible(self, r, flags, rows, k, d, c, snap, s) -> tuple:
         flags = Feasibility(flags)
-        inputs = self._input_statuses(smp, have, counts, s)
+        inputs = self._input_statuses(d, c, s)
         if flags & Feasibility.INVALID_INPUT:
             message = "ERROR: non-finite model matrices or eigenvalues; verdict withheld"
         elif flags & Feasibility.BELOW_MIN_SPEED:
@@ -559,13 +576,13 @@ class Monitor:
         else:
             message = f"INFEASIBLE: {flags.describe()} at this operating point: model not applicable"
         values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name,
-                  **self._op_values(r, rows, k), **self._common_values(inputs, counts, snap)}
+                  **self._op_values(r, rows, k), **self._common_values(inputs, d, c, snap)}
         return (), message, values, inputs
 
-    def _text_verdict(self, r, flags, clipped, rows, k, smp, have, counts, snap, s) -> tuple:
+    def _text_verdict(self, r, flags, clipped, rows, k, d, c, snap, s) -> tuple:
         flags = Feasibility(flags)
         v = rows["v"]
-        inputs = self._input_statuses(smp, have, counts, s)
+        inputs = self._input_statuses(d, c, s)
         modes = self._modes(rows["A"][k], r.payload_kg)
         message = self._message(r.verdict, r.raw_class, r.margin, modes, r.growth_rate_per_s, r.max_safe_speed_mps,
                                 flags, float(v.op.power_w[k]), s)
@@ -573,7 +590,7 @@ class Monitor:
                   "zeta_sm": _fmt(s.zeta_sm), "raw_class": r.raw_class.name, "frequency_hz": _fmt(r.frequency_hz),
                   "growth_rate_per_s": _fmt(r.growth_rate_per_s), "D": _fmt(float(v.D[k])),
                   "H_hat": _fmt(float(v.H_hat[k])), "max_safe_speed_mps": _fmt(r.max_safe_speed_mps),
-                  **self._op_values(r, rows, k), **self._common_values(inputs, counts, snap)}
+                  **self._op_values(r, rows, k), **self._common_values(inputs, d, c, snap)}
         if clipped:
             values["accel_clipped"] = "true"
             message += (f"; speed-rate estimate beyond +-{MAX_ACCEL_MPS2:g} m/s^2 (clipped): check the speed "

@@ -54,7 +54,7 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
     inner = member_multipliers(LEVELS)
     unc = np.array([(*inner[:, j], LEVELS[ih]) for ih in range(3) for j in range(inner.shape[1])])
     n = len(unc)
-    B, usable, growing = np.empty((5, n)), np.empty(n, np.bool_), np.empty(n, np.bool_)
+    code, growing = np.empty(n, np.int8), np.empty(n, np.bool_)
     checked = 0
     for payload, grade, speed, accel in _random_points(60, 2):
         vp = truck.at_payload(payload)
@@ -62,7 +62,7 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
         f = np.flatnonzero(p.feasible)
         hint = float(finish(prepare(vp, speed, grade, accel, OPTS)).zeta_min) + 1e-12
         results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False, hint, pivot,
-                                     28, B, usable, growing)[0] for pivot in (-1, 0, 121, 242)}
+                                     28, code, growing)[0] for pivot in (-1, 0, 121, 242)}
         assert len(results) == 1
         z = results.pop()
         if f.size == 0:
