@@ -206,17 +206,16 @@ def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str
                                f"{path}: topic {topic} has type {conn.msgtype}, expected {want[name]}")
             conns[conn.id] = (name, conn)
         order = list(conns)
-        ids: list[int] = []
-        stamps_ns: list[int] = []
-        raws: list[bytes] = []
+        seen: list[tuple] = []
         try:
-            for conn, t_ns, raw in reader.messages(connections=[c for _, c in conns.values()]):
-                ids.append(conn.id)
-                stamps_ns.append(t_ns)
-                raws.append(raw)
+            with _gc_paused():  # half a million small tuples, none of them garbage
+                seen.extend(reader.messages(connections=[c for _, c in conns.values()]))
         except Exception as exc:
-            raise BagError(f"{path}: bag is truncated or corrupt after {len(raws)} messages "
+            raise BagError(f"{path}: bag is truncated or corrupt after {len(seen)} messages "
                            f"({type(exc).__name__})") from None
+        msg_conns, stamps_ns, raws = (list(col) for col in zip(*seen)) if seen else ([], [], [])
+        ids = [c.id for c in msg_conns]
+        del seen, msg_conns
         info = {"path": str(path), "start_ns": reader.start_time, "end_ns": reader.end_time,
                 "message_count": reader.message_count, "topics": {n: c.topic for n, c in conns.values()}}
     finally:
