@@ -366,8 +366,12 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
             "input_messages": len(res.inputs)}
 
 
-def write_timeline(res: ReplayResult, path: Path) -> None:
+Progress = Callable[[str, int, int], None]  # (stage, done, total)
+
+
+def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = None) -> None:
     s = _series(res)
+    n = len(res.results)
     g = lambda x: "nan" if not np.isfinite(x) else f"{x:.6g}"  # noqa: E731
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -377,9 +381,12 @@ def write_timeline(res: ReplayResult, path: Path) -> None:
                         repr(r.margin), repr(r.robust_margin), repr(r.zeta_min), repr(r.frequency_hz),
                         repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps), g(s["speed_mps"][i]),
                         g(s["accel_mps2"][i]), g(s["grade_percent"][i]), g(s["payload_t"][i]), r.message])
+            if progress and (i % 2000 == 0 or i == n - 1):
+                progress("timeline.csv", i + 1, n)
 
 
-def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False) -> None:
+def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False,
+                      progress: Progress | None = None) -> None:
     """Inputs (as read, re-serialised) and every output topic, with the node's QoS in the metadata."""
     DiagArray, DiagStatus, KeyValue = (T["diagnostic_msgs/msg/DiagnosticArray"], T["diagnostic_msgs/msg/DiagnosticStatus"],
                                        T["diagnostic_msgs/msg/KeyValue"])
@@ -395,7 +402,10 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
         outs = {t: w.add_connection(t, mt, typestore=TYPESTORE, offered_qos_profiles=[q()]) for t, (mt, q) in OUTPUT_TOPICS.items()}
         k, n_in = 0, len(msgs)
         last_verdict = None
-        for r in res.results:
+        n = len(res.results)
+        for i, r in enumerate(res.results):
+            if progress and (i % 2000 == 0 or i == n - 1):
+                progress("results_bag", i + 1, n)
             t_ns = int(round(r.time_s * 1e9))
             while k < n_in and msgs.receive_ns[k] <= t_ns:
                 w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
@@ -420,13 +430,13 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
 
 
 def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag: bool = True,
-                         storage: str = "mcap", plot: bool = True) -> dict[str, Any]:
+                         storage: str = "mcap", plot: bool = True, progress: Progress | None = None) -> dict[str, Any]:
     """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summ = summarize(res)
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
-    write_timeline(res, out / "timeline.csv")
+    write_timeline(res, out / "timeline.csv", progress)
     if plot:
         from .plots import replay_report
         s = _series(res)
@@ -435,5 +445,5 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
     if results_bag:
         bag = out / "results_bag"
         _prepare_out(bag, overwrite=True)
-        write_results_bag(res, bag, storage)
+        write_results_bag(res, bag, storage, progress=progress)
     return summ

@@ -348,7 +348,20 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     if bar:
         bar.close()
-    summ = write_replay_outputs(res, out, results_bag=not args.no_bag, storage=args.storage, plot=not args.no_plot)
+    bars: dict[str, Any] = {}
+
+    def out_progress(stage: str, done: int, total: int) -> None:  # one bar per output file
+        if stage not in bars:
+            from tqdm import tqdm
+            for b in bars.values():
+                b.close()
+            bars[stage] = tqdm(total=total, unit="cycle", desc=stage, unit_scale=True)
+        bars[stage].n = done
+        bars[stage].refresh()
+    summ = write_replay_outputs(res, out, results_bag=not args.no_bag, storage=args.storage, plot=not args.no_plot,
+                                progress=None if args.no_progress else out_progress)
+    for b in bars.values():
+        b.close()
     print(f"{summ['duration_s']:.1f} s of bag in {wall:.2f} s ({summ['duration_s'] / wall:.0f}x real time), "
           f"{summ['cycles']} cycles")
     print("time in verdict: " + ", ".join(f"{k} {v:.1f} s" for k, v in summ["time_s"].items()))

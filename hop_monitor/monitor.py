@@ -1,8 +1,9 @@
 """The onboard monitor, ROS-free: estimates -> operating point -> verdict -> outputs.
 
 The node feeds ``Monitor.feed`` from its subscriptions and calls
-``Monitor.step`` on its timer; the offline replay calls the very same methods
-in message-time order, so live and offline verdicts agree.
+``Monitor.step`` on its timer; the offline replay calls ``Monitor.run_offline``,
+which runs the same filters, decisions, model and hysteresis a whole bag at a
+time, so live and offline results agree to the last bit.
 """
 
 from __future__ import annotations
@@ -155,37 +156,42 @@ class CycleResult:
                  robust_margin: float, zeta_min: float, frequency_hz: float, growth_rate_per_s: float,
                  max_safe_speed_mps: float, level: DiagnosticLevel, speed_mps: float = math.nan,
                  accel_mps2: float = math.nan, grade_rad: float = math.nan, payload_kg: float = math.nan,
-                 text: "Callable[[CycleResult], tuple]" | None = None) -> None:
+                 text: "Callable[[CycleResult], tuple]" | None = None,
+                 modes: "Callable[[CycleResult], tuple[Mode, ...]]" | None = None) -> None:
         self.time_s, self.verdict, self.raw_class = time_s, verdict, raw_class
         self.margin, self.robust_margin, self.zeta_min = margin, robust_margin, zeta_min
         self.frequency_hz, self.growth_rate_per_s, self.max_safe_speed_mps = frequency_hz, growth_rate_per_s, \
             max_safe_speed_mps
         self.level = level
         self.speed_mps, self.accel_mps2, self.grade_rad, self.payload_kg = speed_mps, accel_mps2, grade_rad, payload_kg
-        self._text = text
+        self._text, self._modes = text, modes
         self._built: tuple | None = None
+        self._mode_list: tuple[Mode, ...] | None = None
 
     def _build(self) -> tuple:
         if self._built is None:
-            self._built = self._text(self) if self._text else ((), "", {}, ())
+            self._built = self._text(self) if self._text else ("", {}, ())
             self._text = None
         return self._built
 
     @property
     def modes(self) -> tuple[Mode, ...]:
-        return self._build()[0]
+        if self._mode_list is None:
+            self._mode_list = self._modes(self) if self._modes else ()
+            self._modes = None
+        return self._mode_list
 
     @property
     def message(self) -> str:
-        return self._build()[1]
+        return self._build()[0]
 
     @property
     def values(self) -> dict[str, str]:
-        return self._build()[2]
+        return self._build()[1]
 
     @property
     def inputs(self) -> tuple[InputStatus, ...]:
-        return self._build()[3]
+        return self._build()[2]
 
 
 def grade_to_rad(value: float, unit: str) -> float:
@@ -502,7 +508,8 @@ class Monitor:
         clipped = cols["clipped"][c]
         return CycleResult(now, verdict, raw, margin, num[1], num[2], num[3], num[4], num[5], level,
                            speed, accel, grade, payload,
-                           lambda r: self._text_verdict(r, flags, clipped, rows, k, d, c, snap, s))
+                           lambda r: self._text_verdict(r, flags, clipped, rows, k, d, c, snap, s),
+                           lambda r: self._modes(rows, k, r.payload_kg))
 
     def _snapshot(self) -> tuple[int, int, bool]:
         return self.clock_resets, self.eigen_failures, self.hysteresis.active
@@ -558,7 +565,7 @@ class Monitor:
             message = f"ERROR: eigen-solve failed ({type(exc).__name__}: {exc})"
         values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name, **opv,
                   **self._common_values(inputs, d, c, snap)}
-        return (), message, values, inputs
+        return message, values, inputs
 
     def _op_values(self, r, rows, k) -> dict[str, str]:
         op, vp = rows["v"].op, rows["vp"]
@@ -577,13 +584,13 @@ class Monitor:
             message = f"INFEASIBLE: {flags.describe()} at this operating point: model not applicable"
         values = {"margin": "nan", "robust_margin": "nan", "zeta_min": "nan", "raw_class": r.raw_class.name,
                   **self._op_values(r, rows, k), **self._common_values(inputs, d, c, snap)}
-        return (), message, values, inputs
+        return message, values, inputs
 
     def _text_verdict(self, r, flags, clipped, rows, k, d, c, snap, s) -> tuple:
         flags = Feasibility(flags)
         v = rows["v"]
         inputs = self._input_statuses(d, c, s)
-        modes = self._modes(rows["A"][k], r.payload_kg)
+        modes = r.modes
         message = self._message(r.verdict, r.raw_class, r.margin, modes, r.growth_rate_per_s, r.max_safe_speed_mps,
                                 flags, float(v.op.power_w[k]), s)
         values = {"margin": _fmt(r.margin), "robust_margin": _fmt(r.robust_margin), "zeta_min": _fmt(r.zeta_min),
@@ -595,12 +602,15 @@ class Monitor:
             values["accel_clipped"] = "true"
             message += (f"; speed-rate estimate beyond +-{MAX_ACCEL_MPS2:g} m/s^2 (clipped): check the speed "
                         "sensor")
-        return modes, message, values, inputs
+        return message, values, inputs
 
-    def _modes(self, A: np.ndarray, payload_kg: float) -> tuple[Mode, ...]:
-        """Label the case's oscillatory modes and attach their passive damping ratios."""
-        w, vec = np.linalg.eig(A)
-        active = label_modes(w, vec, 0.5 * self.truck.wheelbase_m)
+    def _modes(self, rows: dict[str, Any], k: int, payload_kg: float) -> tuple[Mode, ...]:
+        """Label the case's oscillatory modes and attach their passive damping ratios. The eigenvectors
+        of a whole evaluation batch are taken at once, the first time one of its cycles needs them."""
+        eig = rows.get("eig")
+        if eig is None:
+            eig = rows["eig"] = np.linalg.eig(rows["A"])
+        active = label_modes(eig[0][k], eig[1][k], 0.5 * self.truck.wheelbase_m)
         passive = self._passive_modes(payload_kg)
         out = []
         for sv, label in active:
