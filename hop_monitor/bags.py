@@ -150,6 +150,19 @@ def _open(path: Path) -> Reader:
     return reader
 
 
+@contextmanager
+def _gc_paused():
+    """The replay allocates a few objects per message and per cycle and frees none of them until the
+    end: the cyclic collector would re-scan them over and over (it doubled the replay's run time)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def _float64_values(raws: list[bytes]) -> np.ndarray | None:
     """std_msgs/Float64 payloads at once: 4-byte little-endian CDR header, then the float64.
     None if any message has another layout (then each is deserialised)."""
@@ -184,7 +197,12 @@ def _decode(raws: list[bytes], msgtype: str) -> tuple[np.ndarray, np.ndarray]:
 def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str, str] | None = None
                 ) -> tuple[InputMessages, dict[str, Any]]:
     """All input messages of a bag in bag-time order, converted to SI; raises BagError naming the problem."""
-    path = Path(path)
+    with _gc_paused():  # half a million small tuples, none of them garbage
+        return _read_inputs(Path(path), params, topics)
+
+
+def _read_inputs(path: Path, params: Mapping[str, Any], topics: Mapping[str, str] | None
+                 ) -> tuple[InputMessages, dict[str, Any]]:
     topics = {**{k: f"/{k}" for k in INPUTS}, **(topics or {})}
     want = {"speed": INPUT_MSGTYPES[params["input.speed_type"]], "grade": "std_msgs/msg/Float64",
             "payload": "std_msgs/msg/Float64"}
@@ -208,8 +226,7 @@ def read_inputs(path: str | Path, params: Mapping[str, Any], topics: Mapping[str
         order = list(conns)
         seen: list[tuple] = []
         try:
-            with _gc_paused():  # half a million small tuples, none of them garbage
-                seen.extend(reader.messages(connections=[c for _, c in conns.values()]))
+            seen.extend(reader.messages(connections=[c for _, c in conns.values()]))
         except Exception as exc:
             raise BagError(f"{path}: bag is truncated or corrupt after {len(seen)} messages "
                            f"({type(exc).__name__})") from None
@@ -274,19 +291,6 @@ def replay(path: str | Path, *, config: str | Path | None = None, overrides: Map
     settings = MonitorSettings.from_params(params)
     with _gc_paused():
         return _replay(path, truck, params, settings, topics, progress)
-
-
-@contextmanager
-def _gc_paused():
-    """The replay allocates a few objects per message and per cycle and frees none of them until the
-    end: the cyclic collector would re-scan them over and over (it doubled the replay's run time)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 def _replay(path, truck, params, settings, topics, progress) -> ReplayResult:
