@@ -14,17 +14,21 @@ Times are the median of ``--repeat`` runs (best in brackets).
 
 from __future__ import annotations
 
-import argparse
 import os
-import statistics
-import sys
-import tempfile
-import time
-from pathlib import Path
 
-from hop_monitor.bags import read_inputs, replay, write_replay_outputs, write_synth
-from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
-from hop_monitor.truck import load_truck
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core means one thread too (set before numpy loads)
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from hop_monitor.bags import read_inputs, replay, write_replay_outputs, write_synth  # noqa: E402
+from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings  # noqa: E402
+from hop_monitor.truck import load_truck  # noqa: E402
 
 
 def timed(fn, repeat: int) -> tuple[float, float, object]:

@@ -162,52 +162,31 @@ def _member_pass(v, lvl, inner, full_pitch, z, code):
 
 
 @njit(cache=True, error_model="numpy")
-def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, iters, code, growing):
-    """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members, by
-    bisection on the rotated Hurwitz test to 2**-iters (``fastclass.worst_zeta``); (NaN, -1) if there
-    is none. Member ih * L^4 + j: CG height x levels[ih], the rest x inner[:, j]. ``pivot``: the member
-    tried first (last cycle's answer; -1: none) -- it changes the work, never the result. Marks the
-    growing members (which the test cannot rank) in ``growing``. code (n,) int8: scratch."""
+def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, pivot, iters, code, growing):
+    """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members: the upper
+    end of the bisection bracket on [0, 1] after iters + 1 halvings (exactly ``fastclass.worst_zeta``
+    without a hint); (NaN, -1) if there is none. Member ih * L^4 + j: CG height x levels[ih], the rest
+    x inner[:, j]. ``pivot``: the member tried first (last cycle's answer; -1: none) -- it changes the
+    work, never the result. Marks the growing members (which the test cannot rank) in ``growing``.
+    code (n,) int8: scratch."""
     L, n_in = levels.shape[0], inner.shape[1]
     n = L * n_in
     lvl = np.empty((L, _LEVEL_FIELDS))
     _levels_state(v, beta, ax, V, levels, lvl)
-    # The plain bisection on "some member has zeta <= z" (fastclass.worst_zeta) follows the path of
-    # the least-damped member alone, so it is enough to find that member and bisect it: a
-    # tournament. The first test, at the hint, covers every member in one SIMD pass.
-    z = hint if 0.0 < hint < 1.0 else 0.5
-    _member_pass(v, lvl, inner, full_pitch, z, code)
-    cand = np.empty(n, dtype=np.int64)
-    n_c, n_usable = 0, 0
-    for i in range(n):
-        growing[i] = (code[i] & 2) != 0
-        n_usable += code[i] & 1
-        if code[i] & 4:
-            cand[n_c] = i
-            n_c += 1
-    if n_usable == 0:
-        return np.nan, -1
-    lo0, hi0 = 0.0, z
-    if n_c == 0:  # every member is above the hint: the search goes on among all of them
-        lo0, hi0 = z, 1.0
-        for i in range(n):
-            if code[i] & 1:
-                cand[n_c] = i
-                n_c += 1
-    first = -1
-    for jj in range(n_c):
-        if cand[jj] == pivot:
-            first = jj
+    # The bisection on "some member has zeta <= z" follows the path of the least-damped member alone,
+    # so it is enough to find that member and bisect it: a tournament. Each round bisects one member,
+    # then one SIMD pass over all members finds any below it.
+    best = pivot if 0 <= pivot < n else -1
+    if best < 0:
+        _member_pass(v, lvl, inner, full_pitch, 0.5, code)
+        best = _middle(code, 1)
+        if best < 0:
+            _mark_growing(code, growing)
+            return np.nan, -1
     while True:
-        # pivot: last cycle's least-damped member (usually still the one), else the middle candidate,
-        # so that each round keeps about half whatever the member order
-        mid = first if first >= 0 else n_c // 2
-        first = -1
-        best = cand[mid]
-        cand[mid] = cand[0]
         b0, b1, b2, b3, b4 = _member(v, lvl, inner, full_pitch, best // n_in, best % n_in)
-        lo, hi = lo0, hi0
-        for it in range(iters):
+        lo, hi = 0.0, 1.0
+        for it in range(iters + 1):
             z = 0.5 * (lo + hi)
             k1, k2, k3, k4, k5 = _cos_multiples(z)
             if _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
@@ -215,18 +194,41 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, hint, pivot, it
             else:
                 hi = z
         # best's zeta is in (lo, hi]; a member at or below lo is less damped, else best's path is the answer
-        if n_c == 1:
-            return hi, best
         _member_pass(v, lvl, inner, full_pitch, lo, code)
-        n_next = 0
-        for jj in range(1, n_c):
-            i = cand[jj]
-            if code[i] & 4:
-                cand[n_next] = i
-                n_next += 1
-        if n_next == 0:
+        if not code[best] & 1:  # the pivot is infeasible or growing: start from a usable member
+            best = _middle(code, 1)
+            if best < 0:
+                _mark_growing(code, growing)
+                return np.nan, -1
+            continue
+        nxt = _middle(code, 4)
+        if nxt < 0:
+            _mark_growing(code, growing)
             return hi, best
-        n_c = n_next
+        best = nxt
+
+
+@njit(cache=True)
+def _middle(code, bit):
+    """The middle member whose code has ``bit`` (-1: none): a pivot that halves any member order."""
+    n_hit = 0
+    for i in range(code.shape[0]):
+        n_hit += (code[i] & bit) != 0
+    if n_hit == 0:
+        return -1
+    seen = 0
+    for i in range(code.shape[0]):
+        if code[i] & bit:
+            if seen == n_hit // 2:
+                return i
+            seen += 1
+    return -1
+
+
+@njit(cache=True)
+def _mark_growing(code, growing):
+    for i in range(code.shape[0]):
+        growing[i] = (code[i] & 2) != 0
 
 
 @_inline
@@ -240,11 +242,11 @@ def _cos_multiples(z):
 
 
 @njit(cache=True, error_model="numpy")
-def cycle_margins(vrows, beta, ax, V, feasible, hint, scan, cos_k, levels, inner, full_pitch, iters, pivot,
+def cycle_margins(vrows, beta, ax, V, feasible, scan, cos_k, levels, inner, full_pitch, iters, pivot,
                   first_unclear, worst_zeta, any_growing, code, growing):
     """Per cycle r (in order): the index of the first scan speed not clear (len(scan): all clear;
-    -1: not feasible) and the robust set's least zeta (``robust_worst_zeta``, seeded with
-    ``hint[r]``; ``pivot[0]`` carries the least-damped member from cycle to cycle)."""
+    -1: not feasible) and the robust set's least zeta (``robust_worst_zeta``; ``pivot[0]`` carries
+    the least-damped member from cycle to cycle)."""
     clear = np.empty(scan.shape[0], dtype=np.bool_)
     for r in range(vrows.shape[0]):
         any_growing[r] = False
@@ -258,7 +260,7 @@ def cycle_margins(vrows, beta, ax, V, feasible, hint, scan, cos_k, levels, inner
                 idx = j
                 break
         first_unclear[r] = idx
-        z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, hint[r], pivot[0], iters,
+        z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, pivot[0], iters,
                                    code, growing)
         if arg >= 0:
             pivot[0] = arg

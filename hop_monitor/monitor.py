@@ -439,24 +439,24 @@ class Monitor:
         first_unclear = np.empty(n, dtype=np.int64)
         worst = np.empty(n)
         growing = np.zeros(n, dtype=np.bool_)
-        cycle_margins(vrows, grade, accel, speed, feasible, v.zeta_min + 1e-12, self._scan, self._cos_k, self._levels,
+        cycle_margins(vrows, grade, accel, speed, feasible, self._scan, self._cos_k, self._levels,
                       self._inner, s.full_pitch, ROBUST_ITERS, self._pivot, first_unclear, worst, growing,
                       *self._scratch)
         robust = worst - s.zeta_sm
         for r in np.flatnonzero(growing):
-            robust[r] = self._growing_margin(vrows[r], vp, r, speed[r], accel[r], grade[r], float(v.zeta_min[r]))
+            robust[r] = self._growing_margin(vrows[r], vp, r, speed[r], accel[r], grade[r])
         idx = np.clip(first_unclear - 1, 0, len(self._scan) - 1)
         max_safe = np.where(first_unclear > 0, self._scan[idx], math.nan)
         num = np.stack([v.margin, robust, v.zeta_min, v.frequency_hz, v.growth_rate_per_s, max_safe], axis=-1)
         return {"v": v, "A": batch.A, "vp": vp, "num": num.tolist(), "cls": v.stability_class.tolist(),
                 "flags": v.flags.tolist()}
 
-    def _growing_margin(self, vrow, vp: VehicleParams, r: int, speed, accel, grade, zeta_case: float) -> float:
+    def _growing_margin(self, vrow, vp: VehicleParams, r: int, speed, accel, grade) -> float:
         """Growing members of the robust set cannot be ranked by the Hurwitz test: their margins come
         from their eigenvalues (the core), and are below every non-growing member's."""
         code, growing = (np.empty_like(x) for x in self._scratch)
-        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch,
-                          zeta_case + 1e-12, -1, 0, code, growing)
+        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch, -1, 0,
+                          code, growing)
         f = self._unc[growing]
         one = VehicleParams(**{name: np.asarray(getattr(vp, name))[..., r] if np.ndim(getattr(vp, name)) else
                                getattr(vp, name) for name in VehicleParams.__dataclass_fields__})

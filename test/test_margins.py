@@ -60,15 +60,14 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
         vp = truck.at_payload(payload)
         p = prepare(_members(vp, unc), speed, grade, accel, OPTS)
         f = np.flatnonzero(p.feasible)
-        hint = float(finish(prepare(vp, speed, grade, accel, OPTS)).zeta_min) + 1e-12
-        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False, hint, pivot,
+        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False, pivot,
                                      28, code, growing)[0] for pivot in (-1, 0, 121, 242)}
         assert len(results) == 1
         z = results.pop()
         if f.size == 0:
             assert math.isnan(z)
             continue
-        ref, ref_growing = worst_zeta(p.mx.mass_diag[f], p.mx.damping[f], p.mx.stiffness[f], hint=hint)
+        ref, ref_growing = worst_zeta(p.mx.mass_diag[f], p.mx.damping[f], p.mx.stiffness[f])
         np.testing.assert_array_equal(growing[f], ref_growing)
         if ref_growing.all():
             continue
