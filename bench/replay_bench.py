@@ -66,7 +66,7 @@ def main() -> int:
     ap.add_argument("--baseline-minutes", type=float, default=2.0)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})  # one core
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})  # one core
     span = args.minutes * 60
     _, params = load_truck()
     rows = {}
