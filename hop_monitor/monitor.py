@@ -256,7 +256,7 @@ _LEVEL_OF = {StabilityClass.UNSTABLE: DiagnosticLevel.ERROR, StabilityClass.POTE
              StabilityClass.STABLE: DiagnosticLevel.OK}
 _INVALID, _BELOW_MIN, _POWER = (int(Feasibility.INVALID_INPUT), int(Feasibility.BELOW_MIN_SPEED),
                                 int(Feasibility.POWER_LIMIT))
-ROBUST_ITERS = 28  # robust margin bisection: zeta to 2**-28
+ROBUST_ITERS = 28  # robust margin bisection: iters + 1 halvings of [0, 1], zeta to 2**-29
 EVAL_CHUNK = 4096  # cycles per core pass in the offline replay
 
 
@@ -293,6 +293,9 @@ class Monitor:
         two = np.array([5.0, 8.0])
         self._evaluate(two, np.zeros(2), np.zeros(2), np.zeros(2))
         self._pivot[0] = -1
+        scratch = InputFilter(SPEED)  # the compiled filter functions too (not this monitor's filters)
+        scratch.update(0.0, 1.0, 0.0)
+        scratch.sample(0.05)
 
     # ------------------------------------------------------------ settings
     def update_settings(self, **changes: Any) -> None:
