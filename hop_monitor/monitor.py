@@ -150,14 +150,19 @@ class InputStatus:
 class CycleResult:
     """Everything one cycle publishes. The numbers are set when the cycle runs; the text (message,
     key-values, input statuses) and the labelled modes are built from them on first use, so an
-    offline replay pays for them only where it shows them."""
+    offline replay pays for them only where it shows them. ``text`` and ``modes`` are
+    (function, args): function(result, *args) builds them."""
+
+    __slots__ = ("time_s", "verdict", "raw_class", "margin", "robust_margin", "zeta_min", "frequency_hz",
+                 "growth_rate_per_s", "max_safe_speed_mps", "level", "speed_mps", "accel_mps2", "grade_rad",
+                 "payload_kg", "_text", "_modes", "_built", "_mode_list")
 
     def __init__(self, time_s: float, verdict: StabilityClass, raw_class: StabilityClass, margin: float,
                  robust_margin: float, zeta_min: float, frequency_hz: float, growth_rate_per_s: float,
                  max_safe_speed_mps: float, level: DiagnosticLevel, speed_mps: float = math.nan,
                  accel_mps2: float = math.nan, grade_rad: float = math.nan, payload_kg: float = math.nan,
-                 text: "Callable[[CycleResult], tuple]" | None = None,
-                 modes: "Callable[[CycleResult], tuple[Mode, ...]]" | None = None) -> None:
+                 text: tuple[Callable[..., tuple], tuple] | None = None,
+                 modes: tuple[Callable[..., tuple[Mode, ...]], tuple] | None = None) -> None:
         self.time_s, self.verdict, self.raw_class = time_s, verdict, raw_class
         self.margin, self.robust_margin, self.zeta_min = margin, robust_margin, zeta_min
         self.frequency_hz, self.growth_rate_per_s, self.max_safe_speed_mps = frequency_hz, growth_rate_per_s, \
@@ -170,14 +175,14 @@ class CycleResult:
 
     def _build(self) -> tuple:
         if self._built is None:
-            self._built = self._text(self) if self._text else ("", {}, ())
+            self._built = self._text[0](self, *self._text[1]) if self._text else ("", {}, ())
             self._text = None
         return self._built
 
     @property
     def modes(self) -> tuple[Mode, ...]:
         if self._mode_list is None:
-            self._mode_list = self._modes(self) if self._modes else ()
+            self._mode_list = self._modes[0](self, *self._modes[1]) if self._modes else ()
             self._modes = None
         return self._mode_list
 
@@ -486,7 +491,7 @@ class Monitor:
             snap = self._snapshot()
             exc = rows["error"] if kind == _EVAL else None
             return CycleResult(now, cls, cls, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
-                               lambda r: self._text_empty(r, kind, exc, d, c, snap, s))
+                               (self._text_empty, (kind, exc, d, c, snap, s)))
         raw = _CLASSES[rows["cls"][k]]
         flags = rows["flags"][k]  # Feasibility bits as an int (an IntFlag is built only for text)
         if raw == StabilityClass.INFEASIBLE:
@@ -500,7 +505,7 @@ class Monitor:
                 level = DiagnosticLevel.WARN
             snap = self._snapshot()
             return CycleResult(now, raw, raw, nan, nan, nan, nan, nan, nan, level, speed, accel, grade, payload,
-                               lambda r: self._text_infeasible(r, flags, rows, k, d, c, snap, s))
+                               (self._text_infeasible, (flags, rows, k, d, c, snap, s)))
         num = rows["num"][k]  # margin, robust margin, zeta_min, frequency, growth rate, max safe speed
         margin = num[0]
         verdict = self.hysteresis.step(raw, margin)
@@ -511,8 +516,7 @@ class Monitor:
         clipped = cols["clipped"][c]
         return CycleResult(now, verdict, raw, margin, num[1], num[2], num[3], num[4], num[5], level,
                            speed, accel, grade, payload,
-                           lambda r: self._text_verdict(r, flags, clipped, rows, k, d, c, snap, s),
-                           lambda r: self._modes(rows, k, r.payload_kg))
+                           (self._text_verdict, (flags, clipped, rows, k, d, c, snap, s)), (self._modes, (rows, k)))
 
     def _snapshot(self) -> tuple[int, int, bool]:
         return self.clock_resets, self.eigen_failures, self.hysteresis.active
@@ -607,14 +611,14 @@ class Monitor:
                         "sensor")
         return message, values, inputs
 
-    def _modes(self, rows: dict[str, Any], k: int, payload_kg: float) -> tuple[Mode, ...]:
+    def _modes(self, r: CycleResult, rows: dict[str, Any], k: int) -> tuple[Mode, ...]:
         """Label the case's oscillatory modes and attach their passive damping ratios. The eigenvectors
         of a whole evaluation batch are taken at once, the first time one of its cycles needs them."""
         eig = rows.get("eig")
         if eig is None:
             eig = rows["eig"] = np.linalg.eig(rows["A"])
         active = label_modes(eig[0][k], eig[1][k], 0.5 * self.truck.wheelbase_m)
-        passive = self._passive_modes(payload_kg)
+        passive = self._passive_modes(r.payload_kg)
         out = []
         for sv, label in active:
             same = [p for p, lab in passive if lab == label] or [p for p, _ in passive]
