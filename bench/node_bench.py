@@ -1,9 +1,10 @@
 """Benchmark: the node's cycle time and its end-to-end latency on loopback.
 
 1. Per-cycle compute over 10,000 cycles (estimate + verdict + max-safe-speed scan + robust margin +
-   message building and publishing, in a real HopMonitorNode), p50/p99, against design.md's budget
-   (cycle p99 < 2 ms; robust margin over 243 cases < 10 ms). Side by side in the same run: the same
-   cycle with a 1-member uncertainty set (robust margin off), and a bare eigenvalue call on one case.
+   message building and publishing, in a real HopMonitorNode), p50/p99, against the design's budget
+   (cycle p99 < 2 ms; robust margin over 243 cases < 10 ms), with the node's filterpy input filters.
+   Side by side in the same run: the same cycle on the compiled filters, with a 1-member uncertainty
+   set (robust margin off), and a bare eigenvalue call on one case.
 2. End-to-end latency: hop_monitor_node in its own process; this process publishes speed/grade/
    payload at 50 Hz and toggles speed between two values; latency = first changed ~/margin received
    minus the first publish of the new value (includes the wait for the node's next timer tick).
@@ -39,11 +40,13 @@ def pct(x, q):
     return float(np.percentile(np.asarray(x) * 1e3, q))
 
 
-def cycle_times(n: int, levels: int) -> np.ndarray:
+def cycle_times(n: int, levels: int, backend: str = "filterpy") -> np.ndarray:
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = HopMonitorNode(context=ctx, parameter_overrides=[Parameter("monitor.uncertainty_levels", value=levels),
-                                                             Parameter("monitor.rate_hz", value=0.1)])
+                                                             Parameter("monitor.rate_hz", value=0.1),
+                                                             Parameter("estimator.backend", value=backend)])
+    assert node.monitor.settings.estimator_backend == backend
     mon = node.monitor
     gc.freeze()  # as hop_monitor.node.main() does after start-up
     out = np.empty(n)
@@ -138,12 +141,16 @@ def main() -> int:
         t0 = time.perf_counter()
         evaluate(vp, 11.0, -0.1)
         base.append(time.perf_counter() - t0)
-    full = cycle_times(args.cycles, 3)
-    lean = cycle_times(args.cycles, 1)
+    full = cycle_times(args.cycles, 3, "filterpy")
+    fast = cycle_times(args.cycles, 3, "compiled")
+    lean = cycle_times(args.cycles, 1, "filterpy")
     print(f"per-cycle compute, {args.cycles:,} cycles (feed 3 inputs + step + build and publish all messages):")
-    print(f"  full cycle, robust margin over 243 cases   p50 {pct(full, 50):6.3f} ms   p99 {pct(full, 99):6.3f} ms"
+    print(f"  full cycle, filterpy filters (node default) p50 {pct(full, 50):6.3f} ms   p99 {pct(full, 99):6.3f} ms"
           f"   budget: p99 < 2 ms -> {'MET' if pct(full, 99) < 2 else 'MISSED'}")
-    print(f"  same cycle, 1-member uncertainty set       p50 {pct(lean, 50):6.3f} ms   p99 {pct(lean, 99):6.3f} ms")
+    print(f"  full cycle, compiled filters               p50 {pct(fast, 50):6.3f} ms   p99 {pct(fast, 99):6.3f} ms"
+          f"   budget: p99 < 2 ms -> {'MET' if pct(fast, 99) < 2 else 'MISSED'}")
+    print(f"  filterpy's share (difference)              p50 {pct(full, 50) - pct(fast, 50):6.3f} ms")
+    print(f"  filterpy, 1-member uncertainty set          p50 {pct(lean, 50):6.3f} ms   p99 {pct(lean, 99):6.3f} ms")
     print(f"  robust margin's share (difference)         p50 {pct(full, 50) - pct(lean, 50):6.3f} ms"
           f"               budget: < 10 ms -> {'MET' if pct(full, 99) - pct(lean, 50) < 10 else 'MISSED'}")
     print(f"  baseline: one bare evaluate() of one case  p50 {pct(base, 50):6.3f} ms   p99 {pct(base, 99):6.3f} ms")

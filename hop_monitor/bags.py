@@ -11,7 +11,7 @@ import gc
 import json
 from contextlib import contextmanager
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -21,6 +21,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StorageP
 from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagError, ConfigError
+from .estimator import BACKENDS
 from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
                       diagnostic_statuses, grade_to_rad, payload_to_kg)
 from .operating_point import grade_percent_to_rad
@@ -284,11 +285,16 @@ class ReplayResult:
 
 
 def replay(path: str | Path, *, config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
-           topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None) -> ReplayResult:
+           topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None,
+           estimator: str = "compiled") -> ReplayResult:
     """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time
-    (``Monitor.run_offline``: the node's feed/step, a whole bag at a time)."""
+    (``Monitor.run_offline``: the node's feed/step, a whole bag at a time). ``estimator`` is the
+    input filters' backend: compiled (default, fast) or filterpy (the node's default); the params
+    file's ``estimator.backend`` is the node's and does not apply here."""
+    if estimator not in BACKENDS:
+        raise ConfigError(f"--estimator {estimator!r}: expected one of {', '.join(BACKENDS)}")
     truck, params = load_truck(config, overrides)
-    settings = MonitorSettings.from_params(params)
+    settings = replace(MonitorSettings.from_params(params), estimator_backend=estimator)
     with _gc_paused():
         return _replay(path, truck, params, settings, topics, progress)
 

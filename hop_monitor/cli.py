@@ -239,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Feed a rosbag2 bag (sqlite3 or MCAP) through the node's own core in message-time "
                                     "order, a cycle every 1/monitor.rate_hz of bag time, and write timeline.csv, "
                                     "summary.json, report.png and results_bag/ (inputs + every output topic).",
-                        epilog="Examples:\n  hop-monitor replay bags/haul_cycle --out replay_haul\n"
+                        epilog="Examples:\n  hop-monitor replay bags/synth/haul_cycle --out replay_haul\n  hop-monitor replay bags/synth/haul_cycle --estimator filterpy --no-bag --no-plot\n"
                                "  hop-monitor replay truck7.mcap_dir --speed-topic /can/speed --set input.grade_unit=degrees")
     rp.add_argument("bag", metavar="BAG", help="rosbag2 bag directory")
     rp.add_argument("--out", default=None, metavar="DIR", help="output directory (default: replay_<bag name>)")
@@ -247,6 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     for k in ("speed", "grade", "payload"):
         rp.add_argument(f"--{k}-topic", default=f"/{k}", metavar="TOPIC", help=f"{k} topic (default /{k})")
+    rp.add_argument("--estimator", choices=("compiled", "filterpy"), default="compiled",
+                    help="input filters' backend: compiled (default, fast) or filterpy (the node's default; "
+                         "same estimates to rounding, ~30x slower)")
     rp.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="results bag storage")
     rp.add_argument("--no-bag", action="store_true", help="skip the results bag")
     rp.add_argument("--no-plot", action="store_true", help="skip report.png")
@@ -344,7 +347,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = replay(args.bag, config=args.config, overrides=overrides,
                  topics={"speed": args.speed_topic, "grade": args.grade_topic, "payload": args.payload_topic},
-                 progress=None if args.no_progress else progress)
+                 progress=None if args.no_progress else progress, estimator=args.estimator)
     wall = time.perf_counter() - t0
     if bar:
         bar.close()

@@ -8,13 +8,19 @@ beyond ``gate_sigma`` are gated out as outliers, unless a run of them all on
 one side says the signal really stepped (payload loading/dumping), in which
 case the filter re-starts at the new level.
 
-The filter equations are filterpy's ``KalmanFilter`` (predict ``x = F x``,
-``P = F P F' + Q``; update with the Joseph form), written out for the 1- and
-2-state models so one update costs well under a microsecond instead of
-filterpy's ~28 us. The node calls ``feed`` per message; the offline replay runs
-``run_filters`` over a whole bag; both execute the same compiled functions, so
-their estimates agree to the last bit. filterpy itself is the test oracle
-(``test/test_estimator.py``).
+Two backends run the same screened filter (``estimator.backend``):
+
+* ``filterpy`` (the node's default): the Kalman predict and update are filterpy's
+  ``KalmanFilter`` with filterpy's ``Q_discrete_white_noise``, ~30 us a sample;
+* ``compiled`` (the offline replay's default): filterpy's equations (predict
+  ``x = F x``, ``P = F P F' + Q``; Joseph-form update) written out for the 1- and
+  2-state models and compiled with numba, well under a microsecond a sample, and
+  a whole-bag pass (``run_filters``).
+
+Screening, step detection and the forward prediction to a cycle's time are one
+set of compiled functions on one state array that both backends use, so they
+reject the same samples and their estimates agree to rounding
+(``test/test_estimator.py``, and every shipped bag in ``test/test_bags.py``).
 """
 
 from __future__ import annotations
@@ -25,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["FilterConfig", "InputFilter", "Sample", "SPEED", "GRADE", "PAYLOAD", "REJECT_REASONS",
-           "run_filters", "SAMPLE_FIELDS", "COUNT_FIELDS"]
+__all__ = ["FilterConfig", "InputFilter", "FilterpyInputFilter", "BACKENDS", "make_filter", "Sample", "SPEED",
+           "GRADE", "PAYLOAD", "REJECT_REASONS", "run_filters", "feed_and_sample", "SAMPLE_FIELDS", "COUNT_FIELDS"]
 
 REJECT_REASONS = ("non_finite", "out_of_range", "out_of_order", "duplicate", "outlier", "future_stamp")
 COUNT_FIELDS = ("accepted", "steps") + REJECT_REASONS  # the int64 counters of one filter, in order
@@ -182,9 +188,10 @@ def _accept(st, cnt, t):
 
 
 @njit(cache=True)
-def feed(st, cfg, cnt, t, z, now):
-    """One raw sample z at message time t (s), received at ``now`` (NaN: no future check).
-    Returns ACCEPTED or the REJECT_REASONS index; counts it in ``cnt``."""
+def screen(st, cfg, cnt, t, z, now):
+    """Screening of one raw sample z at message time t (s), received at ``now`` (NaN: no future
+    check), before any filter work: the REJECT_REASONS index (counted in ``cnt``), or -2 to go on.
+    Both backends call it, so they reject exactly the same samples."""
     reason = -2
     if math.isfinite(now) and math.isfinite(t) and t > now + FUTURE_TOLERANCE_S:
         reason = _R_FUTURE
@@ -198,29 +205,67 @@ def feed(st, cfg, cnt, t, z, now):
         reason = _R_DUPLICATE
     if reason >= 0:
         cnt[2 + reason] += 1
-        return reason
-    if st[_S_INIT] == 0.0 or t - st[_S_T_LAST] > cfg[_C_MAX_GAP]:
-        _start(st, cfg, t, z)
-        return _accept(st, cnt, t)
-    _predict(st, cfg, t - st[_S_T_LAST])
-    nu = (z - st[_S_X0]) / math.sqrt(st[_S_P00] + cfg[_C_MEAS] ** 2)  # normalised innovation
+    return reason
+
+
+@njit(cache=True)
+def restarts(st, cfg, t):
+    """The next accepted sample (re)starts the filter: none yet, or a gap longer than max_gap_s."""
+    return st[_S_INIT] == 0.0 or t - st[_S_T_LAST] > cfg[_C_MAX_GAP]
+
+
+@njit(cache=True)
+def note_innovation(st, cfg, t, z, nu):
+    """Record a predicted sample's normalised innovation nu; True when the recent run says the
+    signal stepped (the filter then restarts at ``median_recent``)."""
     n = int(cfg[_C_STEP_COUNT])
     k = int(st[_S_RECENT_HEAD])
     st[_S_RECENT_Z + k], st[_S_RECENT_NU + k] = z, nu
     st[_S_RECENT_HEAD] = (k + 1) % n
     st[_S_N_RECENT] = min(st[_S_N_RECENT] + 1.0, float(n))
     st[_S_T_LAST] = t
-    if _stepped(st, cfg):
-        # a real step (loading, dumping): restart at the level of the run
-        _start(st, cfg, t, _median_recent(st, cfg))
-        cnt[_N_STEPS] += 1
-        return _accept(st, cnt, t)
-    if abs(nu) > cfg[_C_GATE]:
-        cnt[2 + _R_OUTLIER] += 1
-        return _R_OUTLIER
-    _correct(st, cfg, z)
+    return _stepped(st, cfg)
+
+
+@njit(cache=True)
+def count_step(st, cnt, t):
+    cnt[_N_STEPS] += 1
+    return _accept(st, cnt, t)
+
+
+@njit(cache=True)
+def count_outlier(cnt):
+    cnt[2 + _R_OUTLIER] += 1
+    return _R_OUTLIER
+
+
+@njit(cache=True)
+def accept_corrected(st, cnt, t, z):
+    """Book-keeping after the measurement update of an accepted sample."""
     st[_S_Z_LAST], st[_S_T_ACCEPT] = z, t
     return _accept(st, cnt, t)
+
+
+@njit(cache=True)
+def feed(st, cfg, cnt, t, z, now):
+    """The compiled backend: one raw sample z at message time t (s), received at ``now`` (NaN: no
+    future check). Returns ACCEPTED or the REJECT_REASONS index; counts it in ``cnt``."""
+    reason = screen(st, cfg, cnt, t, z, now)
+    if reason >= 0:
+        return reason
+    if restarts(st, cfg, t):
+        _start(st, cfg, t, z)
+        return _accept(st, cnt, t)
+    _predict(st, cfg, t - st[_S_T_LAST])
+    nu = (z - st[_S_X0]) / math.sqrt(st[_S_P00] + cfg[_C_MEAS] ** 2)  # normalised innovation
+    if note_innovation(st, cfg, t, z, nu):
+        # a real step (loading, dumping): restart at the level of the run
+        _start(st, cfg, t, _median_recent(st, cfg))
+        return count_step(st, cnt, t)
+    if abs(nu) > cfg[_C_GATE]:
+        return count_outlier(cnt)
+    _correct(st, cfg, z)
+    return accept_corrected(st, cnt, t, z)
 
 
 @njit(cache=True)
@@ -260,7 +305,12 @@ def run_filters(states, cfgs, counts, which, stamp_s, value, receive_s, tick_s, 
 
 
 class InputFilter:
-    """Screened, gated Kalman filter for one scalar input (state in numpy arrays)."""
+    """Screened, gated Kalman filter for one scalar input, compiled backend (state in numpy arrays).
+
+    ``update`` feeds one raw sample, ``sample``/``sample_into`` give the estimate at a time; the
+    screening, step detection and the state layout are shared with ``FilterpyInputFilter``."""
+
+    backend = "compiled"
 
     def __init__(self, cfg: FilterConfig, *, hi: float | None = None) -> None:
         self.cfg = cfg
@@ -296,8 +346,109 @@ class InputFilter:
         code = feed(self.state, self.params, self.counts, float(t), float(z), math.nan if now is None else float(now))
         return None if code == ACCEPTED else REJECT_REASONS[code]
 
+    def sample_into(self, now: float, out: np.ndarray) -> bool:
+        """Estimate at ``now`` (s) into ``out`` (SAMPLE_FIELDS); False (out untouched) before any sample."""
+        return bool(sample(self.state, self.params, float(now), out))
+
     def sample(self, now: float) -> Sample | None:
         """Estimate at ``now`` (s), predicted forward from the last sample; None before any."""
-        if not sample(self.state, self.params, float(now), self._out):
+        if not self.sample_into(now, self._out):
             return None
         return Sample(*(float(x) for x in self._out))
+
+
+class FilterpyInputFilter(InputFilter):
+    """The same screened, gated filter with its Kalman predict and update done by filterpy's
+    ``KalmanFilter`` (process noise from filterpy's ``Q_discrete_white_noise``): the node's default
+    backend. The screening, step detection and forward prediction are the compiled backend's
+    functions on the same state array, into which filterpy's x and P are mirrored after every
+    operation, so both backends reject the same samples and agree to rounding (~1e-12)."""
+
+    backend = "filterpy"
+
+    def __init__(self, cfg: FilterConfig, *, hi: float | None = None) -> None:
+        super().__init__(cfg, hi=hi)
+        from filterpy.common import Q_discrete_white_noise
+        from filterpy.kalman import KalmanFilter
+
+        self._q_white = Q_discrete_white_noise
+        self._dim = 2 if cfg.with_rate else 1
+        self.kf = KalmanFilter(dim_x=self._dim, dim_z=1)
+        self.kf.H = np.eye(1, self._dim)  # the level is measured, the rate is not
+        self.kf.R = np.array([[cfg.meas_std ** 2]])
+        self._z = np.zeros((1, 1))
+
+    def _from_state(self) -> None:
+        """A (re)start: the shared ``_start`` set the state array; filterpy takes it from there."""
+        st, kf = self.state, self.kf
+        kf.x = np.array([[st[_S_X0]], [st[_S_X1]]])[: self._dim]
+        kf.P = np.array([[st[_S_P00], st[_S_P01]], [st[_S_P01], st[_S_P11]]])[: self._dim, : self._dim]
+
+    def _to_state(self) -> None:
+        st, x, p = self.state, self.kf.x, self.kf.P
+        st[_S_X0], st[_S_P00] = x[0, 0], p[0, 0]
+        if self._dim == 2:
+            st[_S_X1], st[_S_P01], st[_S_P11] = x[1, 0], p[0, 1], p[1, 1]
+
+    def _predict(self, dt: float) -> None:
+        """x = F x, P = F P F' + Q: constant-velocity F with filterpy's white-noise Q, or a random walk."""
+        q = self.cfg.process_std ** 2
+        if self._dim == 2:
+            self.kf.predict(F=np.array([[1.0, dt], [0.0, 1.0]]), Q=self._q_white(2, dt, q))
+        else:
+            self.kf.predict(F=np.eye(1), Q=np.array([[q * dt]]))
+        self._to_state()
+
+    def update(self, t: float, z: float, now: float | None = None) -> str | None:
+        st, cfg, cnt = self.state, self.params, self.counts
+        t, z = float(t), float(z)
+        code = screen(st, cfg, cnt, t, z, math.nan if now is None else float(now))
+        if code >= 0:
+            return REJECT_REASONS[code]
+        if restarts(st, cfg, t):
+            _start(st, cfg, t, z)
+            self._from_state()
+            _accept(st, cnt, t)
+            return None
+        self._predict(t - st[_S_T_LAST])
+        nu = (z - self.kf.x[0, 0]) / math.sqrt(self.kf.P[0, 0] + self.kf.R[0, 0])  # normalised innovation
+        if note_innovation(st, cfg, t, z, nu):
+            _start(st, cfg, t, _median_recent(st, cfg))  # a real step: restart at the run's level
+            self._from_state()
+            count_step(st, cnt, t)
+            return None
+        if abs(nu) > cfg[_C_GATE]:
+            return REJECT_REASONS[count_outlier(cnt)]
+        self._z[0, 0] = z
+        self.kf.update(self._z)  # filterpy's update: K = P H' S^-1, Joseph-form P
+        self._to_state()
+        accept_corrected(st, cnt, t, z)
+        return None
+
+
+BACKENDS = {"compiled": InputFilter, "filterpy": FilterpyInputFilter}
+
+
+def make_filter(cfg: FilterConfig, backend: str, *, hi: float | None = None) -> InputFilter:
+    """An input filter on the named backend (``estimator.backend``: filterpy or compiled)."""
+    try:
+        cls = BACKENDS[backend]
+    except KeyError:
+        raise ValueError(f"unknown estimator backend {backend!r}: expected one of {', '.join(BACKENDS)}") from None
+    return cls(cfg, hi=hi)
+
+
+def feed_and_sample(filters: list[InputFilter], which: np.ndarray, stamp_s: np.ndarray, value: np.ndarray,
+                    receive_s: np.ndarray, tick_s: np.ndarray, tick_end: np.ndarray, samples: np.ndarray,
+                    have: np.ndarray, snap: np.ndarray) -> None:
+    """``run_filters`` for any backend: the same loop through each filter's ``update`` and
+    ``sample_into`` in Python (the filterpy backend's offline path)."""
+    k = 0
+    for c in range(tick_s.shape[0]):
+        end = int(tick_end[c])
+        while k < end:
+            filters[int(which[k])].update(stamp_s[k], value[k], receive_s[k])
+            k += 1
+        for i, f in enumerate(filters):
+            have[c, i] = f.sample_into(tick_s[c], samples[c, i])
+            snap[c, i, :] = f.counts

@@ -15,8 +15,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from .dynamics import state_matrix, tyre_matrices
-from .estimator import COUNT_FIELDS, GRADE, PAYLOAD, REJECT_REASONS, SAMPLE_FIELDS, SPEED, InputFilter, run_filters
-from .estimator import sample as sample_estimate
+from .estimator import (COUNT_FIELDS, GRADE, PAYLOAD, REJECT_REASONS, SAMPLE_FIELDS, SPEED, InputFilter,
+                        feed_and_sample, make_filter, run_filters)
 from .fastclass import cos_table
 from .margins import cycle_margins, member_multipliers, robust_worst_zeta, vehicle_rows
 from .operating_point import Feasibility, grade_percent_to_rad
@@ -56,6 +56,7 @@ class MonitorSettings:
     safe_speed_steps: int = 128
     uncertainty_fraction: float = 0.15
     uncertainty_levels: int = 3
+    estimator_backend: str = "compiled"  # estimator.backend: filterpy (the node's default) or compiled
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> "MonitorSettings":
@@ -67,6 +68,8 @@ class MonitorSettings:
                 name = alias.get(key[8:], key[8:])
                 if name in names:
                     kw[name] = value
+        if "estimator.backend" in params:
+            kw["estimator_backend"] = params["estimator.backend"]
         return cls(**kw)
 
     @property
@@ -277,10 +280,11 @@ class Monitor:
     def __init__(self, truck: TruckDescription, settings: MonitorSettings = MonitorSettings()) -> None:
         self.truck = truck
         self.settings = settings
+        backend = settings.estimator_backend
         self.filters: dict[str, InputFilter] = {
-            "speed": InputFilter(SPEED),
-            "grade": InputFilter(GRADE),
-            "payload": InputFilter(PAYLOAD, hi=1.5 * max(truck.payload_capacity_kg, 1.0)),
+            "speed": make_filter(SPEED, backend),
+            "grade": make_filter(GRADE, backend),
+            "payload": make_filter(PAYLOAD, backend, hi=1.5 * max(truck.payload_capacity_kg, 1.0)),
         }
         self.hysteresis = Hysteresis(settings.enter_cycles, settings.exit_cycles, settings.hysteresis)
         self.clock_resets = 0
@@ -298,9 +302,11 @@ class Monitor:
         two = np.array([5.0, 8.0])
         self._evaluate(two, np.zeros(2), np.zeros(2), np.zeros(2))
         self._pivot[0] = -1
-        scratch = InputFilter(SPEED)  # the compiled filter functions too (not this monitor's filters)
-        scratch.update(0.0, 1.0, 0.0)
-        scratch.sample(0.05)
+        # the filter functions too, on this monitor's backend (a scratch filter, not this monitor's)
+        scratch = make_filter(SPEED, self.settings.estimator_backend)
+        for t in (0.0, 0.05, 0.1):
+            scratch.update(t, 1.0, t)
+        scratch.sample(0.15)
 
     # ------------------------------------------------------------ settings
     def update_settings(self, **changes: Any) -> None:
@@ -358,7 +364,7 @@ class Monitor:
         smp = np.zeros((1, len(fs), len(SAMPLE_FIELDS)))
         have = np.zeros((1, len(fs)), dtype=np.bool_)
         for i, f in enumerate(fs):
-            have[0, i] = sample_estimate(f.state, f.params, now_s, smp[0, i])
+            have[0, i] = f.sample_into(now_s, smp[0, i])
         return self._cycles(np.array([now_s]), smp, have, np.stack([f.counts for f in fs])[None])[0]
 
     def run_offline(self, which: np.ndarray, stamp_s: np.ndarray, value_si: np.ndarray, receive_s: np.ndarray,
@@ -375,10 +381,13 @@ class Monitor:
         samples = np.zeros((n, len(fs), len(SAMPLE_FIELDS)))
         have = np.zeros((n, len(fs)), dtype=np.bool_)
         snap = np.zeros((n, len(fs), len(COUNT_FIELDS)), dtype=np.int64)
-        run_filters(states, np.stack([f.params for f in fs]), counts, which.astype(np.int64), stamp_s, value_si,
-                    receive_s, tick_s, tick_end.astype(np.int64), samples, have, snap)
-        for i, f in enumerate(fs):
-            f.state[:], f.counts[:] = states[i], counts[i]
+        if all(f.backend == "compiled" for f in fs):  # the whole-bag compiled pass
+            run_filters(states, np.stack([f.params for f in fs]), counts, which.astype(np.int64), stamp_s, value_si,
+                        receive_s, tick_s, tick_end.astype(np.int64), samples, have, snap)
+            for i, f in enumerate(fs):
+                f.state[:], f.counts[:] = states[i], counts[i]
+        else:  # the same loop through each filter's own update (filterpy)
+            feed_and_sample(fs, which, stamp_s, value_si, receive_s, tick_s, tick_end, samples, have, snap)
         if n:
             self._last_now = float(tick_s[-1])
         return self._cycles(tick_s, samples, have, snap, progress)

@@ -135,7 +135,8 @@ class HopMonitorNode(Node):
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
             f"{params['monitor.zeta_sm']:g}; inputs {self.resolve_topic_name('speed')}, "
-            f"{self.resolve_topic_name('grade')}, {self.resolve_topic_name('payload')}")
+            f"{self.resolve_topic_name('grade')}, {self.resolve_topic_name('payload')}; "
+            f"{params['estimator.backend']} input filters")
 
     # ------------------------------------------------------------ time and inputs
     def now_s(self) -> float:

@@ -32,6 +32,7 @@ __all__ = [
     "TRUCK_PARAMS",
     "MONITOR_PARAMS",
     "INPUT_PARAMS",
+    "ESTIMATOR_PARAMS",
     "ALL_PARAMS",
     "NODE_NAME",
     "default_config_path",
@@ -152,7 +153,15 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
               choices=("tonnes", "kg")),
 )
 
-ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS
+# How the inputs are estimated. The node runs filterpy (the design's Kalman filters); the offline
+# replay defaults to the compiled backend (``replay --estimator``), which agrees to rounding.
+ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("estimator.backend", str, "Kalman filter implementation of the input filters: filterpy "
+              "(filterpy.kalman.KalmanFilter) or compiled (the same equations, numba)", default="filterpy",
+              choices=("filterpy", "compiled")),
+)
+
+ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS + ESTIMATOR_PARAMS
 _BY_NAME: dict[str, ParamSpec] = {p.name: p for p in ALL_PARAMS}
 
 

@@ -28,10 +28,10 @@ SHIPPED = {"synth/haul_cycle": None, "synth/haul_cycle_sqlite3": None, "synth/st
 _CACHE: dict[str, object] = {}
 
 
-def replayed(name: str):
-    if name not in _CACHE:
-        _CACHE[name] = replay(BAGS / name, config=SHIPPED[name])
-    return _CACHE[name]
+def replayed(name: str, estimator: str = "compiled"):
+    if (name, estimator) not in _CACHE:
+        _CACHE[name, estimator] = replay(BAGS / name, config=SHIPPED[name], estimator=estimator)
+    return _CACHE[name, estimator]
 
 
 def cli(*args, timeout=300):
@@ -56,7 +56,7 @@ def rle(seq):
     return out
 
 
-def _node_style(name: str):
+def _node_style(name: str, estimator: str = "compiled"):
     """The bag fed the way the node feeds its monitor: feed per message, step per tick."""
     from hop_monitor.bags import read_inputs
     from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
@@ -64,7 +64,7 @@ def _node_style(name: str):
 
     truck, params = load_truck(SHIPPED[name])
     msgs, _ = read_inputs(BAGS / name, params)
-    mon = Monitor(truck, MonitorSettings.from_params(params))
+    mon = Monitor(truck, MonitorSettings.from_params({**params, "estimator.backend": estimator}))
     period = int(round(1e9 / params["monitor.rate_hz"]))
     t0 = int(msgs.receive_ns[0])
     n = (int(msgs.receive_ns[-1]) - t0) // period + 1
@@ -80,13 +80,15 @@ def _node_style(name: str):
     return out
 
 
-@pytest.mark.parametrize("name", ["synth/noisy_sensors", "synth/sensor_dropout", "synth/unstable",
-                                  "live/steep_loaded_descent"])
-def test_offline_replay_is_the_node_path_to_the_bit(name):
+@pytest.mark.parametrize("name,estimator", [("synth/noisy_sensors", "compiled"), ("synth/sensor_dropout", "compiled"),
+                                            ("synth/unstable", "compiled"), ("live/steep_loaded_descent", "compiled"),
+                                            ("synth/noisy_sensors", "filterpy"), ("synth/unstable", "filterpy")])
+def test_offline_replay_is_the_node_path_to_the_bit(name, estimator):
     """bags.replay (filters over the whole bag, the model in batches of cycles) gives, cycle by cycle,
-    exactly what feed/step per message and tick give (the node's path): every number, the text too."""
-    offline = replayed(name).results
-    live = _node_style(name)
+    exactly what feed/step per message and tick give (the node's path): every number, the text too,
+    on either estimator backend."""
+    offline = replayed(name, estimator).results
+    live = _node_style(name, estimator)
     assert len(offline) == len(live) > 100
     nums = ("time_s", "margin", "robust_margin", "zeta_min", "frequency_hz", "growth_rate_per_s",
             "max_safe_speed_mps", "speed_mps", "accel_mps2", "grade_rad", "payload_kg")
@@ -98,6 +100,22 @@ def test_offline_replay_is_the_node_path_to_the_bit(name):
         assert [m.as_row() for m in a.modes] == [m.as_row() for m in b.modes]
     kinds = {r.verdict.name for r in offline}
     assert len(kinds) >= 2, kinds
+
+
+@pytest.mark.parametrize("name", list(SHIPPED))
+def test_filterpy_and_compiled_backends_agree_on_every_shipped_bag(name):
+    """The node's filterpy filters and the replay's compiled ones: the same verdict on every cycle,
+    margins (and the estimates behind them) within 1e-9."""
+    a, b = replayed(name, "compiled").results, replayed(name, "filterpy").results
+    assert len(a) == len(b) > 100
+    assert [r.verdict for r in a] == [r.verdict for r in b]
+    assert [r.raw_class for r in a] == [r.raw_class for r in b]
+    for field in ("margin", "robust_margin", "speed_mps", "accel_mps2", "grade_rad", "payload_kg"):
+        x, y = (np.array([getattr(r, field) for r in rs]) for rs in (a, b))
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=field)
+        scale = 1.0 if field != "payload_kg" else 1e5
+        np.testing.assert_allclose(x[~np.isnan(x)], y[~np.isnan(y)], rtol=0, atol=1e-9 * scale, err_msg=field)
+    assert replayed(name, "filterpy").settings.estimator_backend == "filterpy"
 
 
 def test_shipped_bags_stay_small():

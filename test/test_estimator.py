@@ -178,3 +178,78 @@ def test_replay_pass_is_the_per_message_filter_to_the_bit():
                 np.testing.assert_array_equal(samples[c, i], [s.value, s.rate, s.std, s.age_s, s.arrival_rate_hz])
             np.testing.assert_array_equal(snap[c, i], f.counts)
     assert sum(f.rejected["non_finite"] for f in filters) > 0 and sum(f.rejected["out_of_range"] for f in filters) > 0
+
+
+# ---------------------------------------------------------------- the node's backend: filterpy itself
+@pytest.mark.parametrize("cfg", [SPEED, GRADE, PAYLOAD], ids=lambda c: c.name)
+def test_filterpy_backend_follows_the_reference_and_runs_on_filterpy(cfg):
+    from filterpy.kalman import KalmanFilter
+
+    from hop_monitor.estimator import FilterpyInputFilter
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.01, 0.1, 400))
+    z = (cfg.lo + cfg.hi) / 2 + 0.03 * cfg.meas_std * np.cumsum(rng.normal(size=t.size)) \
+        + rng.normal(0, cfg.meas_std, t.size)
+    ref = _filterpy_reference(cfg, t, z)
+    f = FilterpyInputFilter(cfg)
+    assert isinstance(f.kf, KalmanFilter)
+    for k, (ti, zi) in enumerate(zip(t, z)):
+        assert f.update(ti, zi) is None
+        x, P = ref[k]
+        np.testing.assert_allclose(f.kf.x[:, 0], x, rtol=1e-12, atol=1e-12 * cfg.meas_std)
+        np.testing.assert_allclose(f.kf.P, P, rtol=1e-9)
+
+
+def _messy(cfg, rng, n=3000):
+    """Irregular stamps with NaN, inf, out-of-range, duplicates, out-of-order, outliers, a step, a gap."""
+    t = np.cumsum(rng.uniform(0.005, 0.12, n))
+    t[n // 2:] += 8.0  # a gap longer than max_gap_s: restart
+    mid = (cfg.lo + cfg.hi) / 4
+    z = mid + rng.normal(0, cfg.meas_std, n)
+    z[n // 3:] += 40 * cfg.meas_std  # a step
+    bad = rng.random(n)
+    z[bad < 0.01] = np.nan
+    z[(bad > 0.01) & (bad < 0.015)] = np.inf
+    z[(bad > 0.02) & (bad < 0.03)] += 12 * cfg.meas_std  # outliers
+    z[(bad > 0.04) & (bad < 0.045)] = cfg.hi * 10  # out of range
+    dup = np.flatnonzero((bad > 0.05) & (bad < 0.06))
+    t[dup[dup > 0]] = t[dup[dup > 0] - 1]
+    z[dup[dup > 0]] = z[dup[dup > 0] - 1]
+    back = np.flatnonzero((bad > 0.07) & (bad < 0.075))
+    t[back[back > 0]] = t[back[back > 0] - 1] - 0.05
+    return t, z
+
+
+@pytest.mark.parametrize("cfg", [SPEED, GRADE, PAYLOAD], ids=lambda c: c.name)
+def test_filterpy_and_compiled_backends_reject_the_same_and_agree(cfg):
+    """Both backends screen with the same functions: every return code and counter equal, every
+    estimate within rounding, through NaN/inf, outliers, duplicates, out-of-order stamps, a step, a gap."""
+    from hop_monitor.estimator import make_filter
+
+    rng = np.random.default_rng(11)
+    t, z = _messy(cfg, rng)
+    a, b = make_filter(cfg, "compiled"), make_filter(cfg, "filterpy")
+    assert (a.backend, b.backend) == ("compiled", "filterpy")
+    codes = []
+    for ti, zi in zip(t, z):
+        ra, rb = a.update(ti, zi, ti), b.update(ti, zi, ti)
+        assert ra == rb
+        codes.append(ra)
+        sa, sb = a.sample(ti + 0.01), b.sample(ti + 0.01)
+        assert (sa is None) == (sb is None)
+        if sa is not None:
+            np.testing.assert_allclose([sa.value, sa.rate, sa.std], [sb.value, sb.rate, sb.std],
+                                       rtol=1e-9, atol=1e-9 * cfg.meas_std)
+            assert (sa.age_s, sa.arrival_rate_hz) == (sb.age_s, sb.arrival_rate_hz)
+    np.testing.assert_array_equal(a.counts, b.counts)
+    seen = set(codes)
+    assert {None, "non_finite", "out_of_range", "outlier", "duplicate", "out_of_order"} <= seen, seen
+    assert a.steps >= 1
+
+
+def test_unknown_backend_is_named():
+    from hop_monitor.estimator import make_filter
+
+    with pytest.raises(ValueError, match="unknown estimator backend 'kalman'"):
+        make_filter(SPEED, "kalman")
