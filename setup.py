@@ -18,13 +18,13 @@ setup(
     ],
     # ROS 2 packages (rclpy, messages) come from the ROS install or the PyPI
     # ros-* wheels (requirements/ros.txt); only plain Python deps here.
-    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "rosbags", "tqdm", "matplotlib"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "filterpy", "pyyaml", "rosbags", "tqdm", "matplotlib"],
     zip_safe=True,
     maintainer="hop_monitor maintainers",
     maintainer_email="maintainers@hop-monitor.invalid",
     description="Power-hop stability monitor for mining haul trucks (ROS 2).",
     license="Apache-2.0",
-    tests_require=["pytest", "hypothesis", "filterpy"],  # filterpy: the Kalman filters' oracle
+    tests_require=["pytest", "hypothesis", "mcap", "mcap-ros2-support"],
     entry_points={
         "console_scripts": [
             "hop_monitor_node = hop_monitor.node:main",

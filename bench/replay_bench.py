@@ -4,6 +4,7 @@ Side by side in the same run, pinned to one core, for the same telemetry stored 
   * reading + decoding the bag alone (rosbags);
   * the replay analysis (``bags.replay``: read, filters, a monitor cycle every 50 ms of bag time
     with verdict, safe-speed scan and 243-case robust margin) -- target >= 1000x real time;
+  * the same replay on the node's filterpy input filters (``--estimator filterpy``), one run;
   * the baseline: the same monitor driven the way the node drives it, ``feed`` per message and
     ``step`` per tick, over the first minutes of the bag (extrapolated to the whole bag);
   * writing the outputs (timeline.csv, summary.json, results bag; no plot), reported apart.
@@ -44,7 +45,7 @@ def node_style(bag: Path, seconds: float) -> tuple[float, int]:
     """feed/step per message and tick, as the node does, over the first ``seconds`` of the bag."""
     truck, params = load_truck()
     msgs, _ = read_inputs(bag, params)
-    mon = Monitor(truck, MonitorSettings.from_params(params))
+    mon = Monitor(truck, MonitorSettings.from_params(params))  # the node's default: filterpy filters
     t0, period = int(msgs.receive_ns[0]), 50_000_000
     k, n = 0, len(msgs)
     cycles = int(seconds * 20)
@@ -79,6 +80,7 @@ def main() -> int:
             t_rep, b_rep, res = timed(lambda: replay(bag), args.repeat)
             rows[storage] = (len(msgs), len(res.results), t_read, b_read, t_rep, b_rep)
             if storage == "mcap":
+                t_fp, _, res_fp = timed(lambda: replay(bag, estimator="filterpy"), 1)
                 t_base, base_cycles = node_style(bag, args.baseline_minutes * 60)
                 t0 = time.perf_counter()
                 write_replay_outputs(res, Path(tmp) / "out", plot=False)
@@ -92,6 +94,9 @@ def main() -> int:
         print(f"  {storage:8s} replay analysis        {t_rep:6.2f} s [{b_rep:5.2f}]  {span / t_rep:6.0f}x real time   "
               f"(target >= 1000x: {'MET' if span / t_rep >= 1000 else 'MISSED'}; "
               f"{(t_rep - t_read) / n_cyc * 1e6:.1f} us per cycle after reading)")
+    same = [r.verdict for r in res_fp.results] == [r.verdict for r in res.results]
+    print(f"  mcap     replay, filterpy filters {t_fp:6.2f} s           {span / t_fp:6.0f}x real time   "
+          f"(--estimator filterpy, one run; verdicts {'identical' if same else 'DIFFER'} on every cycle)")
     t_node = t_base * n_cyc / base_cycles
     print(f"  baseline: node-style feed/step   {t_node:6.2f} s           {span / t_node:6.0f}x real time   "
           f"(measured over the first {args.baseline_minutes:g} min; the replay is {t_node / rows['mcap'][4]:.0f}x faster)")

@@ -1,4 +1,4 @@
-# The reference sensitivity study (model.md §5): 17 x 5^9 = 33,203,125 cases per scenario.
+# The reference sensitivity study (docs/model.md §5): 17 x 5^9 = 33,203,125 cases per scenario.
 # Each parameter is either {min, max, count} (evenly spaced, ends included) or a fixed value.
 # A scenario may override any parameter; everything else comes from the truck params file
 # (mass = empty mass + payload; P_max, wheelbase, tyre size, radii, tyre counts).

@@ -1,4 +1,4 @@
-# Reference 250-ton mining haul truck (model.md §5), as a ROS 2 params file.
+# Reference 250-ton mining haul truck (docs/model.md §5), as a ROS 2 params file.
 # Used by the node (--ros-args --params-file) and by every offline command.
 #
 # Values fixed by the reference study: masses, P_max, wheelbase, tyre size,
@@ -11,7 +11,7 @@
 #   a 3.068 m empty (between 50/50 and 46/54), 3.835 m full (35/65) (grid centres);
 #   h 3.3745 m empty (2nd grid value), 4.218 m full (grid centre): the payload
 #   raises the CG;
-#   efficiency 1.0 (model.md: eta = 1 unless configured); no retarding limit.
+#   efficiency 1.0 (docs/model.md §1: eta = 1 unless configured); no retarding limit.
 hop_monitor:
   ros__parameters:
     truck:

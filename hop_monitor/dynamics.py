@@ -1,4 +1,4 @@
-"""Linearised 3-DOF equations of motion and their eigenvalues (model.md §3).
+"""Linearised 3-DOF equations of motion and their eigenvalues (docs/model.md §3).
 
 q = (z, theta, x): bounce (down +), pitch (nose up +), fore-aft (forward +).
 ``M q'' + C q' + K q = 0``. All functions take leading batch dimensions and
@@ -36,12 +36,12 @@ class Matrices:
 # (``margins``) call these very functions, so the matrix entries exist once.
 
 def traction_coupling(lam, N_r, r_r, omega, h, h_r, V, mu, rho):
-    """G = lambda_r N_r / (r_r omega_r0), Q = h_r + V / omega_r0, e = mu h - rho h_r (model.md §3)."""
+    """G = lambda_r N_r / (r_r omega_r0), Q = h_r + V / omega_r0, e = mu h - rho h_r (docs/model.md eq. 3.3)."""
     return lam * N_r / (r_r * omega), h_r + V / omega, mu * h - rho * h_r
 
 
 def damping_entries(c_f, c_r, a, b, h, h_f, rho, mu, e, G, Q):
-    """C row-major (model.md §3): tyre dampers plus the slip coupling G."""
+    """C row-major (docs/model.md eq. 3.4): tyre dampers plus the slip coupling G."""
     return (c_f + c_r, -c_f * a + c_r * b, 0.0,
             -c_f * a + c_r * b + rho * h_f * c_f - e * c_r,
             c_f * a**2 + c_r * b**2 - rho * h_f * c_f * a - e * c_r * b + h * Q * G, h * G,
@@ -49,10 +49,10 @@ def damping_entries(c_f, c_r, a, b, h, h_f, rho, mu, e, G, Q):
 
 
 def stiffness_entries(k_f, k_r, a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch):
-    """K's first two columns row-major, (k11, k12, k21, k22, k31, k32) (model.md §3; the third is 0)."""
+    """K's first two columns row-major, (k11, k12, k21, k22, k31, k32) (docs/model.md eq. 3.5; the third is 0)."""
     k21 = -k_f * a + k_r * b + rho * h_f * k_f - e * k_r
     k22 = k_f * a**2 + k_r * b**2 - rho * h_f * k_f * a - e * k_r * b - (N_f * h_f + N_r * h_r)
-    if full_pitch:  # optional full pitch equation (model.md §3)
+    if full_pitch:  # optional full pitch equation (docs/model.md eq. 3.8)
         k21 = k21 + mu * N_r
         k22 = k22 + (-rho * a * N_f + rho * b * N_r)
     return (k_f + k_r, -k_f * a + k_r * b, k21, k22, rho * k_f - (mu - rho) * k_r,
@@ -60,7 +60,7 @@ def stiffness_entries(k_f, k_r, a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch
 
 
 def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False) -> Matrices:
-    """M, C, K at the operating point (model.md §3)."""
+    """M, C, K at the operating point (docs/model.md eqs. 3.2-3.5)."""
     shape = op.shape
     f64 = lambda x: np.asarray(x, dtype=np.float64)  # noqa: E731  (assignments below broadcast)
     m, I, a, b, h = (f64(x) for x in (vp.mass_kg, vp.iyy_kg_m2, vp.a_m, vp.b_m, vp.h_m))
@@ -83,7 +83,7 @@ def matrices(vp: VehicleParams, op: OperatingPoint, *, full_pitch: bool = False)
 
 
 def tyre_matrices(vp: VehicleParams) -> Matrices:
-    """The passive truck: tyre springs and dampers only (model.md §3 with rho, mu, axle loads and
+    """The passive truck: tyre springs and dampers only (docs/model.md eq. 3.9: §3 with rho, mu, axle loads and
     the slip coupling G all zero). Depends on the truck and payload alone."""
     shape = np.broadcast_shapes(*(np.shape(getattr(vp, f)) for f in ("mass_kg", "iyy_kg_m2", "a_m", "h_m")))
     zero, one = np.zeros(shape), np.ones(shape)
@@ -94,7 +94,7 @@ def tyre_matrices(vp: VehicleParams) -> Matrices:
 
 
 def state_matrix(mx: Matrices) -> NDArray[np.float64]:
-    """5x5 first-order form on y = (z, theta, z', theta', x') (model.md §3).
+    """5x5 first-order form on y = (z, theta, z', theta', x') (docs/model.md eq. 3.7).
 
     x never appears (K's third column is 0), so dropping it removes exactly the
     s = 0 root of the 6-state form.

@@ -1,4 +1,4 @@
-"""Eigenvalue-free stability classification (model.md §4), compiled with numba.
+"""Eigenvalue-free stability classification (docs/model.md §4.1), compiled with numba.
 
 With K's third column zero, det(M s^2 + C s + K) = s p(s): p is a real quintic
 whose roots are the 5-state eigenvalues. Then

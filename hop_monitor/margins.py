@@ -1,4 +1,5 @@
-"""The monitor's per-cycle margins, compiled: safe-speed scan and robust margin (model.md §2-§4).
+"""The monitor's per-cycle margins, compiled: safe-speed scan and robust margin (docs/model.md §2-§4,
+§7.8-§7.9).
 
 Each cycle the monitor asks about many variants of its operating point: the
 steady speeds of the scan (``max_safe_speed``) and the members of the
@@ -50,7 +51,7 @@ def vehicle_rows(vp: VehicleParams, n: int) -> np.ndarray:
 
 @_inline
 def _load_state(v, beta, ax, V, h):
-    """Operating point quantities that do not depend on the tyre springs and dampers (model.md §2):
+    """Operating point quantities that do not depend on the tyre springs and dampers (docs/model.md §2):
     (feasible, F_r0, N_f0, N_r0, mu, s, lambda, h_f, h_r). Power is advisory onboard: not checked."""
     m, rho = v[_M], v[_RHO]
     h_f, h_r = h - v[_RF], h - v[_RR]
@@ -83,7 +84,8 @@ def _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
 @njit(cache=True, error_model="numpy")
 def safe_scan(v, beta, speeds, full_pitch, cos_k, clear):
     """clear[j]: steady speed speeds[j] (m/s, accel 0) at grade beta (rad) is STABLE (margin > 0,
-    i.e. p Hurwitz and no root with zeta <= zeta_SM; model.md §4) and feasible bar power."""
+    i.e. p Hurwitz and no root with zeta <= zeta_SM; docs/model.md eqs. 4.8, 4.11) and feasible bar power
+    (docs/model.md §7.8)."""
     h = v[_H]
     ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, 0.0, speeds[0], h)
     m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
@@ -112,7 +114,7 @@ _LEVEL_FIELDS = 10  # per CG-height level: feasible, h, h_f, h_r, mu, e, G, Q, N
 @_inline
 def _levels_state(v, beta, ax, V, levels, out):
     """The operating point of each CG-height level of the set (the only uncertain quantity that moves
-    it; model.md §2), and the traction coupling G, Q, e of §3, into out (L, _LEVEL_FIELDS)."""
+    it; docs/model.md §2), and the traction coupling G, Q, e of §3, into out (L, _LEVEL_FIELDS)."""
     r_r, rho = v[_RR], v[_RHO]
     for ih in range(levels.shape[0]):
         h = v[_H] * levels[ih]

@@ -1,4 +1,4 @@
-"""Operating point and feasibility checks (model.md §2), vectorised.
+"""Operating point and feasibility checks (docs/model.md §2), vectorised.
 
 Every function broadcasts over any batch shape of its inputs. Entries that
 fail a check carry NaN in the quantities that do not exist for them (slip,
@@ -23,7 +23,7 @@ MIN_SPEED_MPS = 0.1  # below this the slip model (omega -> 0) is not defined
 
 
 class Feasibility(enum.IntFlag):
-    """Why a case is infeasible (model.md §2 checks), as bit flags."""
+    """Why a case is infeasible (docs/model.md §2 checks, eqs. 2.15-2.18), as bit flags."""
 
     OK = 0
     FRONT_WHEEL_LIFT = 1  # N_f0 <= 0
@@ -48,7 +48,8 @@ class Feasibility(enum.IntFlag):
 # compiled per-cycle kernels (``margins``) call these very functions, so the equations exist once.
 
 def equilibrium(W, m, ax, cb, sb, a, b, h, h_f, h_r, rho):
-    """F_r0, N_f0, N_r0 (model.md §2); grade plus d'Alembert force: W sin(beta) -> W sin(beta) + m a_x."""
+    """F_r0, N_f0, N_r0 (docs/model.md eqs. 2.5-2.7); grade plus d'Alembert force: W sin(beta) -> W sin(beta) + m a_x
+    (eq. 2.19)."""
     along = W * sb + m * ax
     F_r = along + rho * W * cb  # F_r0 = W (sin b + rho cos b)
     denom = a + b + (h_r - h_f) * rho
@@ -58,7 +59,8 @@ def equilibrium(W, m, ax, cb, sb, a, b, h, h_f, h_r, rho):
 
 
 def traction(F_r, N_r, n_rear, rubber_constant, width, diameter, rho):
-    """Zoz-Brixius per rear tyre (model.md §2): wheel numeric C, mu_r0, the slip log argument, mu_max."""
+    """Zoz-Brixius per rear tyre (docs/model.md eqs. 2.8-2.10, 2.16): wheel numeric C, mu_r0, the slip log argument,
+    mu_max."""
     R_r = N_r / n_rear
     C = rubber_constant * width * diameter / R_r
     mu = F_r / N_r
@@ -73,18 +75,18 @@ def traction_ok(mu, mu_max, log_arg):
 
 
 def slip(log_arg, C):
-    """s_r0 from mu_g(s) = mu_r0 and lambda_r = dmu/ds at s_r0 (model.md §2)."""
+    """s_r0 from mu_g(s) = mu_r0 and lambda_r = dmu/ds at s_r0 (docs/model.md eqs. 2.12-2.13)."""
     s = -np.log(log_arg) / C
     return s, TRACTION_ASYMPTOTE * C * np.exp(-C * s)
 
 
 def wheel_speed(V, r_r, s):
-    """omega_r0 = V / (r_r (1 - s_r0))."""
+    """omega_r0 = V / (r_r (1 - s_r0)) (docs/model.md eq. 2.14)."""
     return V / (r_r * (1.0 - s))
 
 
 def grade_percent_to_rad(grade_percent: ArrayLike) -> NDArray[np.float64]:
-    """Road grade G % to angle: beta = atan(G/100) (model.md §2; our stated choice)."""
+    """Road grade G % to angle: beta = atan(G/100) (docs/model.md eq. 2.1, §7.1)."""
     return np.arctan(np.asarray(grade_percent, dtype=np.float64) / 100.0)
 
 
@@ -113,7 +115,7 @@ class OperatingPoint:
 
 def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike,
                     accel_mps2: ArrayLike = 0.0, *, power_includes_slip: bool = True) -> OperatingPoint:
-    """Static equilibrium, traction and feasibility (model.md §2 and its a_x extension)."""
+    """Static equilibrium, traction and feasibility (docs/model.md §2 and its a_x extension, eq. 2.19)."""
     # The batch shape is that of the inputs and of every vehicle field together.
     shape = np.broadcast_shapes(*(np.shape(x) for x in (speed_mps, grade_rad, accel_mps2)),
                                 *(np.shape(getattr(vp, f.name)) for f in fields(vp)))
@@ -141,7 +143,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     ok = ok_load & ~traction_limit & ~invalid & ~slow
     s, lam = slip(np.where(ok, log_arg, 1.0), C)
     omega = wheel_speed(V, r_r, s)
-    # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without)
+    # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without); docs/model.md eqs. 2.17, 2.17b, §7.2
     power = F_r * (r_r * omega if power_includes_slip else V) / vp.efficiency
     over_drive = power > vp.power_max_w
     retard_max = np.asarray(vp.retarding_power_max_w, dtype=np.float64)

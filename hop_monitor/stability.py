@@ -1,4 +1,4 @@
-"""Damping ratios, the stability verdict and the margin (model.md §4).
+"""Damping ratios, the stability verdict and the margin (docs/model.md §4).
 
 ``evaluate`` is the one entry point that the node, the replay, ``point`` and
 the sweep's eigenvalue route all call: operating point -> matrices ->
@@ -30,7 +30,7 @@ OSC_TOL = 1e-12
 
 
 class StabilityClass(enum.IntEnum):
-    """model.md §4 classes, plus the node's STALE (no fresh inputs)."""
+    """docs/model.md §4 classes, plus the node's STALE (no fresh inputs)."""
 
     STABLE = 0
     POTENTIALLY_UNSTABLE = 1
@@ -76,8 +76,8 @@ class Verdict:
     margin: NDArray[np.float64]  # zeta_min - zeta_SM
     frequency_hz: NDArray[np.float64]  # of the least-damped mode (0 for a real root)
     growth_rate_per_s: NDArray[np.float64]  # sigma of the least-damped mode
-    D: NDArray[np.float64]  # undamped criterion (model.md §4)
-    H_hat: NDArray[np.float64]  # k12 k21
+    D: NDArray[np.float64]  # undamped criterion (docs/model.md eq. 4.3)
+    H_hat: NDArray[np.float64]  # k12 k21 (docs/model.md eq. 4.4)
     op: OperatingPoint
     mx: Matrices
     zeta_sm: float
@@ -98,7 +98,7 @@ class Verdict:
 
 
 def damping_ratio(s: ArrayLike) -> NDArray[np.float64]:
-    """zeta = -Re(s)/|s|; NaN for the zero root (|s| <= ZERO_ROOT_TOL), never a divide by 0."""
+    """zeta = -Re(s)/|s| (docs/model.md eq. 4.1); NaN for the zero root (|s| <= ZERO_ROOT_TOL), never a divide by 0."""
     s = np.asarray(s, dtype=np.complex128)
     mag = np.abs(s)
     nonzero = mag > ZERO_ROOT_TOL
@@ -106,7 +106,7 @@ def damping_ratio(s: ArrayLike) -> NDArray[np.float64]:
 
 
 def undamped_criteria(mx: Matrices) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """D and H_hat of model.md §4 from K (C dropped)."""
+    """D and H_hat of docs/model.md eqs. 4.3-4.4 from K (C dropped)."""
     K = mx.stiffness
     m, I = mx.mass_diag[..., 0], mx.mass_diag[..., 1]
     k11, k12, k21, k22 = K[..., 0, 0], K[..., 0, 1], K[..., 1, 0], K[..., 1, 1]
@@ -115,7 +115,7 @@ def undamped_criteria(mx: Matrices) -> tuple[NDArray[np.float64], NDArray[np.flo
 
 
 def classify(eig: NDArray[np.complex128], zeta_sm: float) -> dict[str, NDArray[Any]]:
-    """Verdict quantities from eigenvalues (..., n) (model.md §4). NaN rows -> NaN/-1 class."""
+    """Verdict quantities from eigenvalues (..., n) (docs/model.md §4, §7.3). NaN rows -> NaN/-1 class."""
     zeta = damping_ratio(eig)
     mag = np.abs(eig)
     nonzero = mag > ZERO_ROOT_TOL  # NaN rows are False

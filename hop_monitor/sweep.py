@@ -1,4 +1,4 @@
-"""The sensitivity study (model.md §5): chunked, resumable, multi-process or Dask.
+"""The sensitivity study (docs/model.md §5): chunked, resumable, multi-process or Dask.
 
 Data flow per chunk (one grade x one speed): the core's ``operating_point``
 for every (rho, h, a) combination -> the core's ``matrices`` at unit tyre
@@ -178,7 +178,7 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
                 for q in range(nkr):
                     for e in range(9):
                         K[e] = K0[o, e] + kf_axis[p] * Kf[o, e] + kr_axis[q] * Kr[o, e]
-                    # undamped criteria (model.md §4)
+                    # undamped criteria (docs/model.md eqs. 4.3-4.4)
                     t = K[0] / m - K[4] / I
                     dpos = 1 if t * t + 4.0 * K[3] * K[1] / (m * I) > 0 else 0
                     hpos = 1 if K[1] * K[3] > 0 else 0

@@ -1,4 +1,4 @@
-"""Truck description and its payload interpolation (model.md §1; design.md "Core").
+"""Truck description and its payload interpolation (docs/model.md §1, §1.1).
 
 ``TruckDescription`` is the validated config; ``VehicleParams`` is the truck at
 one payload, with every field a float or a broadcastable numpy array, so the
@@ -19,12 +19,12 @@ from .params import TRUCK_PARAMS, default_config_path, load_params_file
 
 __all__ = ["TruckDescription", "VehicleParams", "GRAVITY_MPS2", "load_truck", "default_truck"]
 
-GRAVITY_MPS2 = 9.81  # model.md §1
+GRAVITY_MPS2 = 9.81  # docs/model.md eq. 1.1
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """The truck at one payload, SI units (model.md §1). Fields broadcast."""
+    """The truck at one payload, SI units (docs/model.md §1). Fields broadcast."""
 
     mass_kg: Any
     iyy_kg_m2: Any
@@ -57,7 +57,7 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class TruckDescription:
-    """Validated truck config: empty and full-payload values (model.md §1, §5)."""
+    """Validated truck config: empty and full-payload values (docs/model.md §1, §5)."""
 
     id: str
     mass_empty_kg: float
@@ -115,7 +115,7 @@ class TruckDescription:
         return p / cap if cap > 0 else np.zeros_like(p)
 
     def at_payload(self, payload_kg: ArrayLike) -> VehicleParams:
-        """The truck carrying ``payload_kg``: mass adds, I_yy, a and h interpolate linearly."""
+        """The truck carrying ``payload_kg``: mass adds, I_yy, a and h interpolate linearly (docs/model.md eq. 1.6)."""
         f = self.payload_fraction(payload_kg)
         lerp = lambda empty, full: empty + (full - empty) * f  # noqa: E731
         a = lerp(self.a_empty_m, self.a_full_m)

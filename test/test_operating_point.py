@@ -1,4 +1,4 @@
-"""Operating point and feasibility (model.md §2)."""
+"""Operating point and feasibility (docs/model.md §2)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def test_static_equilibrium_residuals_vanish(truck, payload_kg):
     W, rho = vp.mass_kg * GRAVITY_MPS2, vp.rho
     h_f, h_r = vp.h_m - vp.r_front_m, vp.h_m - vp.r_rear_m
     F, Nf, Nr = op.force_rear_n, op.load_front_n, op.load_rear_n
-    # the three equilibrium equations of model.md §2
+    # the three equilibrium equations of docs/model.md §2
     r1 = F - rho * Nf - rho * Nr - W * np.sin(beta)
     r2 = W * np.cos(beta) - Nf - Nr
     r3 = Nf * vp.a_m - Nr * vp.b_m + F * vp.h_m - rho * Nr * h_r - rho * Nf * h_f
@@ -102,7 +102,7 @@ def test_invalid_speed_is_flagged_not_computed(truck):
 
 
 def test_reference_grid_corners_feasibility_matches_formulas(truck):
-    """model.md §5 corners: flags equal an independent evaluation of each check."""
+    """docs/model.md §5 corners: flags equal an independent evaluation of each check."""
     P_max, n_r = 1.864e6, 4
     for payload, (a_lo, a_hi), _iyy_range in [(0.0, (2.950, 3.186), (5e5, 3e6)),
                                                  (227e3, (3.540, 4.130), (2e6, 8e6))]:
@@ -148,7 +148,7 @@ def test_acceleration_raises_rear_load_like_grade(truck):
     vp = truck.at_payload(227e3)
     a_x = 0.5
     accel = operating_point(vp, 10.0, 0.0, a_x)
-    # m a_x enters exactly where W sin(beta) does (model.md extension)
+    # m a_x enters exactly where W sin(beta) does (docs/model.md eq. 2.19)
     beta_eq = np.arcsin(a_x / GRAVITY_MPS2)
     W = vp.mass_kg * GRAVITY_MPS2
     assert_allclose(accel.force_rear_n, W * (np.sin(beta_eq) + vp.rho), rtol=1e-12)

@@ -82,3 +82,33 @@ def test_installed_node_executable_runs(colcon_ws, tmp_path):
     bad = subprocess.run([str(exe), "--ros-args", "-p", "monitor.zeta_sm:=0.9"], cwd=tmp_path, env=_env(colcon_ws),
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "monitor.zeta_sm" in bad.stderr
+
+
+def test_runs_on_ros2_jazzy_wheels():
+    """The product is a Jazzy package: rclpy 7.1.x with rmw_fastrtps_cpp 8.4.x, common_interfaces 5.3.x,
+    and no Kilted-era package pinned."""
+    from importlib.metadata import version
+
+    import rclpy  # noqa: F401  (the installed one really imports)
+
+    assert version("rclpy").startswith("7.1."), version("rclpy")
+    assert version("ros-jazzy-rclpy").startswith("7.1.")
+    assert version("ros-rmw-fastrtps-cpp").startswith("8.4.")
+    assert version("std_msgs").startswith("5.3.") and version("diagnostic_msgs").startswith("5.3.")
+    pins = dict(line.strip().split("==", 1) for line in (REPO / "requirements/constraints.txt").read_text().splitlines()
+                if "==" in line and not line.startswith("#"))
+    assert pins["ros-rclpy"].startswith("7.1.") and pins["ros-rcl"].startswith("9.")
+    assert pins["ros-rmw-fastrtps-cpp"].startswith("8.4.")
+    assert "ros-jazzy-rclpy" in pins and "ros-jazzy-common-interfaces" in pins
+
+
+def test_filterpy_is_a_runtime_dependency():
+    """The node's input filters run on filterpy: it is installed with the package, not only for tests."""
+    from catkin_pkg.package import parse_package
+
+    pkg = parse_package(str(REPO / "package.xml"))
+    exec_deps = {d.name for d in pkg.exec_depends}
+    assert any("filterpy" in d for d in exec_deps), exec_deps
+    setup = (REPO / "setup.py").read_text()
+    install_requires = setup.split("install_requires=", 1)[1].split("]", 1)[0]
+    assert "filterpy" in install_requires

@@ -1,4 +1,4 @@
-"""Matrices, eigenvalues, damping ratios and the verdict (model.md §3-4)."""
+"""Matrices, eigenvalues, damping ratios and the verdict (docs/model.md §3-4)."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_undamped_eigenvalues_are_the_closed_form_quartic_roots(truck):
         m, I = mx.mass_diag[0], mx.mass_diag[1]
         K = mx.stiffness
         k11, k12, k21, k22 = K[0, 0], K[0, 1], K[1, 0], K[1, 1]
-        # m I s^4 + (m k22 + I k11) s^2 + (k11 k22 - k12 k21) = 0   (model.md §4)
+        # m I s^4 + (m k22 + I k11) s^2 + (k11 k22 - k12 k21) = 0   (docs/model.md §4)
         quartic = np.roots([m * I, 0.0, m * k22 + I * k11, 0.0, k11 * k22 - k12 * k21])
         nonzero = e5[np.abs(e5) > 1e-6]
         assert len(nonzero) == 4  # the fifth is the x' root, 0 without damping
@@ -162,7 +162,7 @@ def test_full_pitch_terms_change_only_K21_K22(truck):
 
 
 def test_more_tyre_damping_raises_the_margin(truck):
-    """model.md §6: more tyre damping always reduces instability."""
+    """docs/model.md §6: more tyre damping always reduces instability."""
     c = np.linspace(5e3, 55e3, 11)
     v = evaluate(truck.at_payload(227e3).replace(c_rear_n_s_per_m=4 * c, c_front_n_s_per_m=2 * c),
                  12.0, grade_percent_to_rad(-12.0))

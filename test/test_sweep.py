@@ -98,7 +98,7 @@ def test_outputs_written(small_run):
     assert len(rows) == 1 + n_unstable
     assert all(",UNSTABLE," in r for r in rows[1:])  # the eigen route agrees on every listed case
     um = summ["scenarios"]["full"]["unstable_modes"]
-    assert 0.5 < um["frequency_hz"][0] <= um["frequency_hz"][1] < 3.5  # model.md §6: about 1-3 Hz
+    assert 0.5 < um["frequency_hz"][0] <= um["frequency_hz"][1] < 3.5  # docs/model.md §6: about 1-3 Hz
 
 
 def test_resume_recomputes_only_missing_chunks(small_run, grid_file, truck):
