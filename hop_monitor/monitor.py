@@ -80,21 +80,29 @@ class MonitorSettings:
 
 
 class Hysteresis:
-    """Warning state machine, so the verdict does not flap (design.md "Warnings").
+    """Debounce the alarm, not the truth (README "Hysteresis", docs/reliability.md).
 
-    * entering the warning band needs ``enter_cycles`` consecutive cycles in it;
-    * UNSTABLE is reported at once, and held until ``exit_cycles`` cycles without
-      a growing mode (then the warning continues as POTENTIALLY_UNSTABLE);
-    * leaving the band needs margin >= ``hysteresis`` for ``exit_cycles`` cycles.
-    STALE and INFEASIBLE pass through and freeze the counters; a warning stays.
-    """
+    The *verdict* never claims more safety than the margin shows: a cycle whose margin is
+    <= 0 is never STABLE. It enters the warning band (POTENTIALLY_UNSTABLE) on the first such
+    cycle, UNSTABLE at once on a growing mode, and leaves the band only after ``exit_cycles``
+    consecutive cycles with margin >= ``hysteresis`` (and > 0), so it does not flap while the
+    margin dithers about zero. UNSTABLE is held for ``exit_cycles`` cycles without a growing mode.
+
+    The *alarm* (``active``: the diagnostic WARN/ERROR, a warning episode) is what is debounced:
+    it is raised after ``enter_cycles`` consecutive cycles in the band (at once for UNSTABLE) and
+    cleared with the band. Until then a POTENTIALLY_UNSTABLE verdict is reported at level OK.
+
+    STALE and INFEASIBLE pass through and freeze the counters; a band or alarm stays across them,
+    except across a standstill (``reset``: a stopped truck cannot hop, and a dump or a loading
+    changes the truck)."""
 
     def __init__(self, enter_cycles: int, exit_cycles: int, hysteresis: float) -> None:
         self.enter_cycles, self.exit_cycles, self.hysteresis = enter_cycles, exit_cycles, hysteresis
         self.reset()
 
     def reset(self) -> None:
-        self.active = False  # a warning (POTENTIALLY_UNSTABLE or UNSTABLE) is being reported
+        self.in_band = False  # the verdict shows POTENTIALLY_UNSTABLE or UNSTABLE
+        self.active = False  # the alarm (WARN/ERROR) is raised
         self.unstable = False
         self._enter = 0
         self._exit = 0
@@ -105,7 +113,7 @@ class Hysteresis:
             self._enter = self._exit = self._calm = 0
             return raw
         if raw == StabilityClass.UNSTABLE:
-            self.active, self.unstable = True, True
+            self.in_band = self.active = self.unstable = True
             self._enter = self._exit = self._calm = 0
             return raw
         if self.unstable:
@@ -113,17 +121,31 @@ class Hysteresis:
             if self._calm < self.exit_cycles:
                 return StabilityClass.UNSTABLE
             self.unstable, self._calm = False, 0
-        if self.active:
-            self._exit = self._exit + 1 if margin >= self.hysteresis else 0
-            if self._exit >= self.exit_cycles:
-                self.active, self._exit = False, 0
-                return StabilityClass.STABLE
-            return StabilityClass.POTENTIALLY_UNSTABLE
-        self._enter = self._enter + 1 if raw == StabilityClass.POTENTIALLY_UNSTABLE else 0
-        if self._enter >= self.enter_cycles:
-            self.active, self._enter = True, 0
-            return StabilityClass.POTENTIALLY_UNSTABLE
-        return StabilityClass.STABLE
+        clear = raw == StabilityClass.STABLE and margin > 0.0 and margin >= self.hysteresis
+        if raw == StabilityClass.POTENTIALLY_UNSTABLE:
+            self.in_band = True
+            self._enter += 1
+            if self._enter >= self.enter_cycles:
+                self.active = True
+        else:
+            self._enter = 0
+        if not self.in_band:
+            return StabilityClass.STABLE
+        self._exit = self._exit + 1 if clear else 0
+        if self._exit >= self.exit_cycles:
+            self.in_band = self.active = False
+            self._exit = 0
+            return StabilityClass.STABLE
+        return StabilityClass.POTENTIALLY_UNSTABLE
+
+    def level(self, verdict: StabilityClass) -> DiagnosticLevel:
+        """The diagnostic level of a verdict this state machine gave: ERROR for UNSTABLE, WARN for
+        POTENTIALLY_UNSTABLE once the alarm is raised, else OK."""
+        if verdict == StabilityClass.UNSTABLE:
+            return DiagnosticLevel.ERROR
+        if verdict == StabilityClass.POTENTIALLY_UNSTABLE and self.active:
+            return DiagnosticLevel.WARN
+        return DiagnosticLevel.OK
 
 
 @dataclass(frozen=True)
@@ -158,14 +180,14 @@ class CycleResult:
 
     __slots__ = ("time_s", "verdict", "raw_class", "margin", "robust_margin", "zeta_min", "frequency_hz",
                  "growth_rate_per_s", "max_safe_speed_mps", "level", "speed_mps", "accel_mps2", "grade_rad",
-                 "payload_kg", "_text", "_modes", "_built", "_mode_list")
+                 "payload_kg", "alarm", "_text", "_modes", "_built", "_mode_list")
 
     def __init__(self, time_s: float, verdict: StabilityClass, raw_class: StabilityClass, margin: float,
                  robust_margin: float, zeta_min: float, frequency_hz: float, growth_rate_per_s: float,
                  max_safe_speed_mps: float, level: DiagnosticLevel, speed_mps: float = math.nan,
                  accel_mps2: float = math.nan, grade_rad: float = math.nan, payload_kg: float = math.nan,
                  text: tuple[Callable[..., tuple], tuple] | None = None,
-                 modes: tuple[Callable[..., tuple[Mode, ...]], tuple] | None = None) -> None:
+                 modes: tuple[Callable[..., tuple[Mode, ...]], tuple] | None = None, alarm: bool = False) -> None:
         self.time_s, self.verdict, self.raw_class = time_s, verdict, raw_class
         self.margin, self.robust_margin, self.zeta_min = margin, robust_margin, zeta_min
         self.frequency_hz, self.growth_rate_per_s, self.max_safe_speed_mps = frequency_hz, growth_rate_per_s, \
@@ -173,6 +195,7 @@ class CycleResult:
         self.level = level
         self.speed_mps, self.accel_mps2, self.grade_rad, self.payload_kg = speed_mps, accel_mps2, grade_rad, payload_kg
         self._text, self._modes = text, modes
+        self.alarm = alarm  # the debounced warning (Hysteresis.active) is raised
         self._built: tuple | None = None
         self._mode_list: tuple[Mode, ...] | None = None
 
@@ -260,8 +283,6 @@ def label_modes(eigvals: np.ndarray, eigvecs: np.ndarray, half_wheelbase_m: floa
 
 _STALE, _STANDSTILL, _EVAL = 0, 1, 2  # what a cycle needs, decided before any model work
 _CLASSES = tuple(StabilityClass)
-_LEVEL_OF = {StabilityClass.UNSTABLE: DiagnosticLevel.ERROR, StabilityClass.POTENTIALLY_UNSTABLE: DiagnosticLevel.WARN,
-             StabilityClass.STABLE: DiagnosticLevel.OK}
 _INVALID, _BELOW_MIN, _POWER = (int(Feasibility.INVALID_INPUT), int(Feasibility.BELOW_MIN_SPEED),
                                 int(Feasibility.POWER_LIMIT))
 ROBUST_ITERS = 28  # robust margin bisection: iters + 1 halvings of [0, 1], zeta to 2**-29
@@ -329,7 +350,7 @@ class Monitor:
         n = len(self._unc)
         self._scratch = (np.empty(n, np.int8), np.empty(n, np.bool_))
         self._pivot = np.full(1, -1, dtype=np.int64)
-        # from the reference study's lowest speed, 8 km/h (model.md §5), to the top speed
+        # from the reference study's lowest speed, 8 km/h (docs/model.md §5, §7.8), to the top speed
         self._scan = np.linspace(min(8.0 / 3.6, s.top_speed_mps), s.top_speed_mps, s.safe_speed_steps)
         self._cos_k = cos_table(s.zeta_sm)
 
@@ -495,6 +516,8 @@ class Monitor:
             cls = StabilityClass.STALE if kind == _STALE else StabilityClass.INFEASIBLE
             if kind == _EVAL:
                 self.eigen_failures += 1
+            if kind == _STANDSTILL:
+                self.hysteresis.reset()  # no warning carries across a standstill (a stop, a dump)
             self.hysteresis.step(cls, nan)
             level = {_STALE: DiagnosticLevel.STALE, _STANDSTILL: DiagnosticLevel.OK}.get(kind, DiagnosticLevel.ERROR)
             snap = self._snapshot()
@@ -504,6 +527,8 @@ class Monitor:
         raw = _CLASSES[rows["cls"][k]]
         flags = rows["flags"][k]  # Feasibility bits as an int (an IntFlag is built only for text)
         if raw == StabilityClass.INFEASIBLE:
+            if flags & _BELOW_MIN:
+                self.hysteresis.reset()  # standstill, as above
             self.hysteresis.step(raw, nan)
             if flags & _INVALID:
                 self.eigen_failures += 1
@@ -518,14 +543,15 @@ class Monitor:
         num = rows["num"][k]  # margin, robust margin, zeta_min, frequency, growth rate, max safe speed
         margin = num[0]
         verdict = self.hysteresis.step(raw, margin)
-        level = _LEVEL_OF[verdict]
+        level = self.hysteresis.level(verdict)
         if flags & _POWER and level < DiagnosticLevel.WARN:
             level = DiagnosticLevel.WARN
         snap = self._snapshot()
         clipped = cols["clipped"][c]
         return CycleResult(now, verdict, raw, margin, num[1], num[2], num[3], num[4], num[5], level,
                            speed, accel, grade, payload,
-                           (self._text_verdict, (flags, clipped, rows, k, d, c, snap, s)), (self._modes, (rows, k)))
+                           (self._text_verdict, (flags, clipped, rows, k, d, c, snap, s)), (self._modes, (rows, k)),
+                           alarm=snap[2])
 
     def _snapshot(self) -> tuple[int, int, bool]:
         return self.clock_resets, self.eigen_failures, self.hysteresis.active
@@ -608,7 +634,7 @@ class Monitor:
         inputs = self._input_statuses(d, c, s)
         modes = r.modes
         message = self._message(r.verdict, r.raw_class, r.margin, modes, r.growth_rate_per_s, r.max_safe_speed_mps,
-                                flags, float(v.op.power_w[k]), s)
+                                flags, float(v.op.power_w[k]), s, r.speed_mps, r.alarm)
         values = {"margin": _fmt(r.margin), "robust_margin": _fmt(r.robust_margin), "zeta_min": _fmt(r.zeta_min),
                   "zeta_sm": _fmt(s.zeta_sm), "raw_class": r.raw_class.name, "frequency_hz": _fmt(r.frequency_hz),
                   "growth_rate_per_s": _fmt(r.growth_rate_per_s), "D": _fmt(float(v.D[k])),
@@ -646,7 +672,8 @@ class Monitor:
             cached = self._passive_cache = (key, label_modes(pw, pvec, 0.5 * self.truck.wheelbase_m))
         return cached[1]
 
-    def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w, s) -> str:
+    def _message(self, verdict, raw, margin, modes, growth, max_safe, flags, power_w, s, speed_mps=math.nan,
+                 alarm=True) -> str:
         m = modes[0] if modes else None
         if m is None:
             desc, cause = "no oscillatory mode", ""
@@ -657,8 +684,15 @@ class Monitor:
             # What the operator can do decides the wording: if a lower speed clears the
             # band, the warning is caused by how the truck is driven; if none does and the
             # tyres alone are below zeta_SM, it is the truck's own light damping.
-            if math.isfinite(max_safe):
+            if math.isfinite(max_safe) and max_safe < speed_mps:
                 cause = f"driving-induced: slow to <= {max_safe * 3.6:.0f} km/h to clear it"
+            elif math.isfinite(max_safe):
+                # steady driving at this speed would clear it (the scan is steady state, from
+                # 8 km/h): what takes the damping away is the acceleration, or a speed below the scan
+                cause = ("transient: steady driving at this speed clears it; the acceleration "
+                         "or the low speed takes the damping away") if speed_mps >= self._scan[0] else \
+                    (f"low speed ({speed_mps * 3.6:.1f} km/h, below the {self._scan[0] * 3.6:.0f} km/h the "
+                     "safe-speed scan starts at): the band clears once under way")
             elif m.passive_zeta <= s.zeta_sm:
                 cause = ("inherent: the truck's own tyre damping is below zeta_SM and no speed from 8 km/h "
                          "clears it; check tyre damping (config or tyres), not the driving")
@@ -670,6 +704,8 @@ class Monitor:
             msg = f"UNSTABLE: {now}; {desc}; cut power or speed"
         elif verdict == StabilityClass.POTENTIALLY_UNSTABLE:
             msg = f"POTENTIALLY_UNSTABLE: margin {margin:+.3f}; {desc}; {cause}"
+            if not alarm:
+                msg += f" (not yet a warning: {s.enter_cycles} cycles in the band raise it)"
         else:
             msg = f"STABLE: margin {margin:+.3f}; least damped {desc}"
         if flags & Feasibility.POWER_LIMIT:

@@ -118,6 +118,28 @@ def test_filterpy_and_compiled_backends_agree_on_every_shipped_bag(name):
     assert replayed(name, "filterpy").settings.estimator_backend == "filterpy"
 
 
+@pytest.mark.parametrize("name", list(SHIPPED))
+def test_no_false_stable_and_no_warning_across_a_standstill(name):
+    """On every cycle of every shipped bag: STABLE only at margin > 0; after a standstill no warning
+    until the band is entered again; never 'slow to <= X km/h' with X at or above the current speed."""
+    import re
+
+    still = False
+    for r in replayed(name).results:
+        if r.verdict.name == "STABLE":
+            assert r.margin > 0, (r.time_s, r.margin)
+        if r.verdict.name == "INFEASIBLE" and "standstill" in r.message:
+            still = True
+        elif r.raw_class.name in ("POTENTIALLY_UNSTABLE", "UNSTABLE"):
+            still = False
+        elif still and r.raw_class.name == "STABLE":
+            assert r.verdict.name == "STABLE" and not r.alarm, (r.time_s, r.margin, r.message)
+        if r.verdict.name in ("POTENTIALLY_UNSTABLE", "UNSTABLE") and r.time_s == r.time_s:
+            hit = re.search(r"slow to <= (\d+) km/h", r.message) if r.alarm else None
+            if hit:
+                assert float(hit.group(1)) < r.speed_mps * 3.6, (r.time_s, r.message)
+
+
 def test_shipped_bags_stay_small():
     total = sum(f.stat().st_size for f in BAGS.rglob("*") if f.is_file())
     assert total < 5 * 1024 * 1024
@@ -256,7 +278,7 @@ def test_every_bad_bag_gets_one_line_and_exit_2(tmp_path):
 
 
 @contextlib.contextmanager
-def live_node(node_args, topic, msgtype, callback, qos):
+def live_node(node_args, topic, msgtype, callback, qos, extra=()):
     """hop_monitor_node in its own process (sim time) and a listener on ``topic``; yields spin(seconds or
     until a condition). Tears everything down."""
     import rclpy
@@ -267,6 +289,8 @@ def live_node(node_args, topic, msgtype, callback, qos):
     rclpy.init(context=ctx)
     sub = rclpy.create_node("test_listener", context=ctx)
     sub.create_subscription(msgtype, topic, callback, qos)
+    for args in extra:  # more (topic, type, callback, qos) subscriptions
+        sub.create_subscription(args[1], args[0], args[2], args[3])
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(sub)
 
@@ -318,6 +342,77 @@ def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
     assert "UNSTABLE" in live
 
 
+def _runs(times, verdicts, end):
+    """(verdict, start, end) runs of a step function given at change times."""
+    out = []
+    for k, (t, v) in enumerate(zip(times, verdicts)):
+        t_next = times[k + 1] if k + 1 < len(times) else end
+        if out and out[-1][0] == v:
+            out[-1] = (v, out[-1][1], t_next)
+        else:
+            out.append((v, t, t_next))
+    return out
+
+
+def _lasting(runs, min_s):
+    """The verdict sequence of the runs that last at least ``min_s`` (STALE left out), merged."""
+    return rle([v for v, a, b in runs if b - a >= min_s and v != "STALE"])
+
+
+LIVE_BAGS = ["synth/haul_cycle", "synth/steep_loaded_descent", "synth/unstable", "synth/sensor_dropout",
+             "synth/noisy_sensors", "live/steep_loaded_descent", "live/unstable"]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("name", LIVE_BAGS)
+def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
+    """The live node (own process, sim time) fed by `hop-monitor play --rate 20` and the offline replay
+    of the same bag: the same verdict at >= 97 % of the time both have one, and the same sequence of
+    the verdicts that last 1 s or more. What may differ, and why (docs/reliability.md): the node ticks
+    on its sim-time timer, whose phase against the bag and whose catch-up after each /clock step differ
+    from the replay's exact t0 + k/rate ticks, and Float64 inputs are stamped with the node clock at
+    receipt; so a margin within a hair of 0 can fall on either side for a cycle or two."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from hop_monitor.node import VERDICT_QOS
+
+    clock = [0.0]
+    changes: list[tuple[float, str]] = []
+
+    def on_clock(m):
+        clock[0] = m.clock.sec + m.clock.nanosec * 1e-9
+
+    args = ["--params-file", str(SHIPPED[name])] if SHIPPED[name] else []
+    with live_node(args, "/hop_monitor/verdict", String, lambda m: changes.append((clock[0], m.data)), VERDICT_QOS,
+                   extra=[("/clock", Clock, on_clock, 10)]) as spin_until:
+        player = play_process(BAGS / name, "--rate", "20", "--topics", "/speed", "/grade", "/payload")
+        try:
+            spin_until(lambda: player.poll() is not None, 180, "play to finish")
+            assert player.returncode == 0, player.stderr.read().decode()
+            end = time.monotonic() + 1.0
+            spin_until(lambda: time.monotonic() > end, 5, "the last verdicts")
+        finally:
+            if player.poll() is None:
+                player.kill()
+    res = replayed(name)
+    t_off = np.array([r.time_s for r in res.results])
+    v_off = [r.verdict.name for r in res.results]
+    t_end = float(t_off[-1])
+    live = [(t, v) for t, v in changes if t > 0]
+    assert live, changes
+    t_live = np.array([t for t, _ in live])
+    idx = np.searchsorted(t_live, t_off, side="right") - 1  # the live verdict in force at each offline tick
+    both = [(v_off[k], live[i][1]) for k, i in enumerate(idx) if i >= 0 and live[i][1] != "STALE"
+            and v_off[k] != "STALE"]
+    agree = sum(a == b for a, b in both) / len(both)
+    assert len(both) > 0.8 * len(v_off) and agree >= 0.97, (agree, len(both), len(v_off))
+    off_runs = _runs(list(t_off), v_off, t_end + 0.05)
+    live_runs = _runs(list(t_live), [v for _, v in live], t_end + 0.05)
+    assert _lasting(live_runs, 1.0) == _lasting(off_runs, 1.0), (live_runs, off_runs)
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 def test_record_live_node_then_replay_gives_the_recorded_verdicts(tmp_path):
@@ -328,8 +423,15 @@ def test_record_live_node_then_replay_gives_the_recorded_verdicts(tmp_path):
     r = Reader(out)
     r.open()
     topics = {c.topic: c.msgcount for c in r.connections}
+    margin_conn = [c for c in r.connections if c.topic == "/hop_monitor/margin"]
+    stamps = np.array([t for _, t, _ in r.messages(connections=margin_conn)]) * 1e-9
     r.close()
-    assert topics["/speed"] > 1000 and topics["/hop_monitor/margin"] > 1500 and topics["/diagnostics"] > 50
+    # what the design promises, not a count a loaded machine may miss: every input recorded, a margin
+    # every cycle with no gap longer than the input timeout (1 s), diagnostics at ~1 Hz
+    assert topics["/speed"] > 1000 and topics["/diagnostics"] > 50
+    span = stamps[-1] - stamps[0]
+    assert span > 100 and np.max(np.diff(stamps)) <= 1.0, np.max(np.diff(stamps))
+    assert topics["/hop_monitor/margin"] >= 0.5 * span * 20  # 20 Hz cycles, half of them at the very least
     live = [m.data for m in recorded(out, "/hop_monitor/verdict") if m.data != "STALE"]
     assert rle(live) == [v for v in replay(out).verdict_sequence() if v != "STALE"] == ["STABLE", "POTENTIALLY_UNSTABLE"]
 

@@ -123,14 +123,57 @@ def test_modes_are_labelled_and_match_passive_frequencies():
 
 
 def test_hysteresis_enter_exit_and_unstable_at_once():
+    """The verdict enters the band on the first cycle in it (never STABLE at margin <= 0); the
+    alarm (level) is what needs enter_cycles; leaving needs exit_cycles above the band."""
     h = Hysteresis(enter_cycles=3, exit_cycles=4, hysteresis=0.01)
-    seq = [h.step(SC.POTENTIALLY_UNSTABLE, -0.01) for _ in range(3)]
-    assert seq == [SC.STABLE, SC.STABLE, SC.POTENTIALLY_UNSTABLE]
+    seq = [(v := h.step(SC.POTENTIALLY_UNSTABLE, -0.01), h.level(v)) for _ in range(3)]
+    assert seq == [(SC.POTENTIALLY_UNSTABLE, DiagnosticLevel.OK)] * 2 + [(SC.POTENTIALLY_UNSTABLE, DiagnosticLevel.WARN)]
     assert [h.step(SC.STABLE, 0.005) for _ in range(6)] == [SC.POTENTIALLY_UNSTABLE] * 6  # inside the band
+    assert h.level(SC.POTENTIALLY_UNSTABLE) == DiagnosticLevel.WARN
     assert [h.step(SC.STABLE, 0.02) for _ in range(4)] == [SC.POTENTIALLY_UNSTABLE] * 3 + [SC.STABLE]
+    assert not h.active
     h.reset()
     assert h.step(SC.UNSTABLE, -0.06) == SC.UNSTABLE  # at once
+    assert h.level(SC.UNSTABLE) == DiagnosticLevel.ERROR
     assert [h.step(SC.POTENTIALLY_UNSTABLE, -0.04) for _ in range(4)] == [SC.UNSTABLE] * 3 + [SC.POTENTIALLY_UNSTABLE]
+
+
+def test_a_blip_into_the_band_is_reported_but_raises_no_alarm():
+    h = Hysteresis(enter_cycles=3, exit_cycles=4, hysteresis=0.01)
+    assert h.step(SC.STABLE, 0.03) == SC.STABLE
+    out = [h.step(SC.POTENTIALLY_UNSTABLE, -0.0003)] + [h.step(SC.STABLE, 0.03) for _ in range(5)]
+    assert out == [SC.POTENTIALLY_UNSTABLE] * 4 + [SC.STABLE] * 2
+    assert not h.active  # one cycle in the band: the truth is shown, no warning raised
+
+
+def test_no_warning_carries_across_a_standstill():
+    """A warning raised before a stop (loading, dumping) does not survive it: after the stop a raw
+    STABLE cycle is STABLE, not the old WARN (replay of haul_cycle showed WARN at margin +0.0034)."""
+    m = make()
+    drive(m, 3.0, 12.0, -10.0, 227.0)  # loaded descent: the inherent warning
+    assert m.hysteresis.active
+    drive(m, 3.0, 0.0, -10.0, 227.0, t0=3.0)  # stop
+    assert not m.hysteresis.active and not m.hysteresis.in_band
+    empty = drive(m, 2.0, 12.0, 0.0, 0.0, t0=6.0)  # empty, level road: clear
+    # until the payload filter sees the dump the truck is still "loaded": the band may re-enter then,
+    # but only from a cycle of its own in the band after the stop, never carried over from before it
+    first_in_band = next((k for k, r in enumerate(empty) if r.raw_class != SC.STABLE), len(empty))
+    assert all(r.verdict == SC.STABLE and not r.alarm for r in empty[:first_in_band])
+    assert empty[-1].verdict == SC.STABLE and empty[-1].level == DiagnosticLevel.OK
+
+
+def test_never_advises_slowing_to_a_speed_above_the_current_one():
+    """At 3.6 km/h leaving a standstill (below the 8 km/h scan start) or when steady driving would
+    clear the band, the message does not say 'slow to <= X km/h' with X above the truck's speed."""
+    import re
+
+    m = make()
+    out = drive(m, 2.0, 1.2, -16.0, 227.0) + drive(m, 3.0, lambda t: 1.2 + 2.0 * t, -16.0, 227.0, t0=2.0)
+    for r in out:
+        if r.verdict in (SC.POTENTIALLY_UNSTABLE, SC.UNSTABLE):
+            hit = re.search(r"slow to <= (\d+) km/h", r.message)
+            if hit:
+                assert float(hit.group(1)) < r.speed_mps * 3.6, r.message
 
 
 def test_dithering_at_threshold_does_not_flap():

@@ -132,3 +132,22 @@ def test_margin_is_continuous_in_speed_away_from_limits(payload, grade, speed, k
     assume((v.flags == 0).all() or ((v.flags & ~np.uint8(Feasibility.POWER_LIMIT)) == 0).all())
     assume(SC.UNSTABLE not in set(v.stability_class.tolist()))  # a real root crossing 0 jumps by definition
     assert abs(v.margin[1] - v.margin[0]) < 1e-3
+
+
+@settings(max_examples=400, deadline=None)
+@given(seq=st.lists(st.tuples(st.sampled_from([SC.STABLE, SC.POTENTIALLY_UNSTABLE, SC.UNSTABLE, SC.STALE,
+                                               SC.INFEASIBLE]), st.floats(1e-9, 0.1)), min_size=1, max_size=200),
+       enter=st.integers(1, 5), exit_=st.integers(1, 12), band=st.floats(0.0, 0.05))
+def test_stable_is_never_reported_at_a_non_positive_margin(seq, enter, exit_, band):
+    """The reliability promise: a STABLE verdict always has margin > 0 (the alarm is debounced, the
+    truth is not), and a raised alarm always comes with a warning verdict."""
+    h = Hysteresis(enter, exit_, band)
+    for raw, size in seq:
+        margin = size if raw == SC.STABLE else -size  # the raw class follows the sign of the margin
+        rep = h.step(raw, margin)
+        if rep == SC.STABLE:
+            assert raw == SC.STABLE and margin > 0
+        if raw in (SC.POTENTIALLY_UNSTABLE, SC.UNSTABLE):
+            assert rep == raw or rep == SC.UNSTABLE
+        if h.level(rep) > 0:
+            assert rep in (SC.POTENTIALLY_UNSTABLE, SC.UNSTABLE)
