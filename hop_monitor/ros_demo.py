@@ -24,6 +24,8 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, String
 
+from .errors import HopMonitorError
+from .monitor import format_number as _fmt
 from .node import OUTPUT_QOS, VERDICT_QOS
 from .scenarios import generate
 
@@ -106,28 +108,37 @@ class _Echo(Node):
 def run_demo(duration_s: float | None = None, forever: bool = False, speedup: float = 10.0,
              echo_period_s: float = 5.0, out=sys.stdout) -> int:
     """Run the demo; prints the echo stream and returns 0 on a clean run."""
+    if not (isinstance(speedup, (int, float)) and math.isfinite(speedup) and speedup > 0):
+        # 0 would freeze sim time (the demo never ends), < 0 run it backwards
+        raise HopMonitorError(f"speedup {speedup!r} must be a finite number > 0")
     ensure_local_discovery()
     node_proc = spawn_node()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    state = {"sim_t": 0.0, "last_echo": -1e9, "verdicts": [], "margin": math.nan, "message": ""}
+    state = {"sim_t": 0.0, "last_echo": -1e9, "verdicts": [], "margin": None}
 
     def on_margin(msg: Float64) -> None:
         state["margin"] = msg.data
-        if state["sim_t"] - state["last_echo"] >= echo_period_s:
-            state["last_echo"] = state["sim_t"]
-            print(f"# /hop_monitor/margin  (t = {state['sim_t']:6.1f} s)   {state['message']}", file=out)
-            print(f"data: {_yaml_float(msg.data)}\n---", file=out, flush=True)
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        # The node publishes a cycle's margin, then (at 1 Hz and on every change) its diagnostics:
+        # the comment is that status's message, shown only beside the margin of the same cycle
+        # (its "margin" key-value formats the same number), and never cut.
+        m = state["margin"]
+        if m is None or state["sim_t"] - state["last_echo"] < echo_period_s:
+            return
+        for st in msg.status:
+            if st.name.endswith(": power hop"):
+                kv = {v.key: v.value for v in st.values}
+                if kv.get("margin") == _fmt(m):
+                    state["last_echo"] = state["sim_t"]
+                    print(f"# /hop_monitor/margin  (t = {state['sim_t']:6.1f} s)   {st.message}", file=out)
+                    print(f"data: {_yaml_float(m)}\n---", file=out, flush=True)
 
     def on_verdict(msg: String) -> None:
         state["verdicts"].append((round(state["sim_t"], 1), msg.data))
         print(f"# /hop_monitor/verdict  (t = {state['sim_t']:6.1f} s)", file=out)
         print(f"data: {msg.data}\n---", file=out, flush=True)
-
-    def on_diag(msg: DiagnosticArray) -> None:
-        for st in msg.status:
-            if st.name == "hop_monitor: power hop":
-                state["message"] = st.message[:110]
 
     pub = TelemetryPublisher(context=ctx, loops=1000 if forever else 1)
     echo = _Echo(on_margin, on_verdict, on_diag, context=ctx)

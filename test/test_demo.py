@@ -22,3 +22,11 @@ def test_demo_prints_echo_stream_and_verdicts():
     assert all(b == ".nan" or re.fullmatch(r"-?\d+\.\d+(e-?\d+)?", b) for b in blocks)
     seq = re.search(r"# verdict sequence: (.*)", text).group(1).split(" -> ")
     assert "STABLE" in seq and "POTENTIALLY_UNSTABLE" in seq and "INFEASIBLE" in seq  # queue, loading, loaded
+    # each comment is the status message of the cycle whose margin it sits beside, uncut
+    for comment, data in re.findall(r"# /hop_monitor/margin  \(t = .*?\)   (.*)\ndata: (\S+)\n---", text):
+        shown = re.search(r"margin ([+-]\d+\.\d+)", comment)
+        if data == ".nan":
+            assert shown is None and comment.startswith(("INFEASIBLE", "STALE", "ERROR")), comment
+        else:
+            assert shown and abs(float(shown.group(1)) - float(data)) <= 0.0005 + 1e-12, (comment, data)
+        assert comment.count("(") == comment.count(")"), comment  # not cut mid-sentence
