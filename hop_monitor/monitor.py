@@ -263,8 +263,12 @@ def diagnostic_statuses(r: "CycleResult", hardware_id: str,
     return out
 
 
-def _fmt(x: float, spec: str = ".4g") -> str:
+def format_number(x: float, spec: str = ".4g") -> str:
+    """A number as the diagnostics key-values show it ("nan" for NaN, inf or None)."""
     return "nan" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+_fmt = format_number
 
 
 def label_modes(eigvals: np.ndarray, eigvecs: np.ndarray, half_wheelbase_m: float) -> list[tuple[complex, str]]:
