@@ -112,3 +112,10 @@ def test_filterpy_is_a_runtime_dependency():
     setup = (REPO / "setup.py").read_text()
     install_requires = setup.split("install_requires=", 1)[1].split("]", 1)[0]
     assert "filterpy" in install_requires
+
+
+def test_colcon_installs_the_launch_file(colcon_ws):
+    """`ros2 launch hop_monitor hop_monitor.launch.py` finds the file in share/hop_monitor/launch."""
+    installed = colcon_ws / "install/hop_monitor/share/hop_monitor/launch/hop_monitor.launch.py"
+    assert installed.is_file(), "setup.py data_files must install launch/*.launch.py"
+    assert installed.read_bytes() == (REPO / "launch/hop_monitor.launch.py").read_bytes()
