@@ -6,10 +6,14 @@ cd "$(dirname "$0")"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 20 + $$ % 70 ))}"
 if [[ "${1:-}" != "--expected-only" ]]; then
+# --compress: MCAP zstd chunk compression, a plain indexed .mcap (what ros2 bag record writes with a zstd
+# storage preset); every tool that reads MCAP opens it
 for s in haul_cycle steep_loaded_descent unstable sensor_dropout noisy_sensors; do
   hop-monitor synth "$s" --out "synth/$s" --storage mcap --seed 0 --rate-hz 10 --compress --overwrite
 done
-hop-monitor synth haul_cycle --out synth/haul_cycle_sqlite3 --storage sqlite3 --seed 0 --rate-hz 10 --compress --overwrite
+# sqlite3 uncompressed: a plain .db3 that sqlite tools and Foxglove open too (--compress would make it
+# rosbag2's .db3.zstd, which only ros2 bag and rosbags read); all of bags/ stays well under 5 MiB
+hop-monitor synth haul_cycle --out synth/haul_cycle_sqlite3 --storage sqlite3 --seed 0 --rate-hz 10 --overwrite
 # live node on the synthetic publisher, recorded through ROS (sim time, 10x)
 hop-monitor record --out live/steep_loaded_descent --scenario steep_loaded_descent --speedup 10 --compress --overwrite
 hop-monitor record --out live/unstable --scenario unstable --speedup 10 --compress --overwrite

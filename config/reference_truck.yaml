@@ -12,7 +12,7 @@
 #   h 3.3745 m empty (2nd grid value), 4.218 m full (grid centre): the payload
 #   raises the CG;
 #   efficiency 1.0 (docs/model.md §1: eta = 1 unless configured); no retarding limit.
-hop_monitor:
+/**/hop_monitor:  # this node in any namespace (a bare "hop_monitor:" is /hop_monitor only)
   ros__parameters:
     truck:
       id: "reference-250t"

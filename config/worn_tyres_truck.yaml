@@ -2,7 +2,7 @@
 # tyre damping at the study's minimum (5 kN s/m per tyre), front tyres at the maximum stiffness
 # (6,000 kN/m), rear at 4,750 kN/m, loaded I_yy 3.5e6 kg m^2 and loaded CG height 5.0615 m
 # (all inside the docs/model.md §5 ranges). Loaded on a 16 % descent at 56 km/h it power-hops.
-hop_monitor:
+/**/hop_monitor:  # this node in any namespace (a bare "hop_monitor:" is /hop_monitor only)
   ros__parameters:
     truck:
       id: "worn-tyres-250t"

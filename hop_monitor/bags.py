@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 from .errors import BagError, ConfigError
 from .estimator import BACKENDS
 from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
-                      diagnostic_statuses, grade_to_rad, payload_to_kg)
+                      diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si)
 from .operating_point import grade_percent_to_rad
 from .scenarios import SCENARIOS, generate
 from .stability import StabilityClass
@@ -37,11 +37,15 @@ INPUT_MSGTYPES = {"float64": "std_msgs/msg/Float64", "odometry": "nav_msgs/msg/O
                   "twist_stamped": "geometry_msgs/msg/TwistStamped"}
 BAG_EPOCH_NS = 1_767_225_600 * 10**9  # synthetic bags start at 2026-01-01T00:00:00Z
 _T0 = QosTime(0, 0)
-_INF = QosTime(2147483647, 4294967295)
+_INF = QosTime(9223372036, 854775807)  # RMW_DURATION_INFINITE (rmw/time.h): INT64_MAX ns as sec + nsec
 
 
 def _qos(reliability: QosReliability, durability: QosDurability, depth: int) -> Qos:
-    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, _INF, _INF, QosLiveliness.AUTOMATIC, _INF, False)
+    """A publisher's offered QoS as Jazzy's ``ros2 bag record`` stores it: what graph discovery reports
+    (rmw_get_publishers_info_by_topic), i.e. history ``unknown`` and depth 0 (discovery does not carry
+    them: ``depth`` is the node's queue, documentation only), infinite durations, automatic liveliness."""
+    del depth
+    return Qos(QosHistory.UNKNOWN, 0, reliability, durability, _INF, _INF, QosLiveliness.AUTOMATIC, _INF, False)
 
 
 def sensor_qos() -> Qos:
@@ -75,18 +79,93 @@ def _storage(fmt: str) -> StoragePlugin:
 
 
 def open_writer(path: Path, storage: str, compress: bool = False) -> Writer:
-    """A rosbag2 (metadata v9) writer; ``compress``: zstd file compression (ros2 bag reads it too)."""
-    w = Writer(path, version=9, storage_plugin=_storage(storage))
-    if compress:
-        w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
-    return w
+    """A rosbag2 writer (metadata v9) writing bags as Jazzy's ``ros2 bag record`` does (bag_format).
+    ``compress``: mcap: MCAP zstd chunk compression (a plain .mcap that the mcap library, Foxglove and
+    ros2 bag open; metadata compression ""/""); sqlite3: rosbag2's zstd file compression (.db3.zstd,
+    metadata FILE/zstd: ros2 bag and rosbags read it, plain sqlite tools do not)."""
+    from .bag_format import JazzyWriter
+    return JazzyWriter(path, _storage(storage), compress)
 
 
 def _prepare_out(path: Path, overwrite: bool) -> None:
-    if path.exists():
-        if not overwrite:
-            raise BagError(f"{path}: already exists (use --overwrite)")
-        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    """Make room for a new bag at ``path``: nothing there, or (``overwrite``) a bag hop-monitor wrote,
+    deleted file by file (never anything outside it); anything else is refused with a one-line BagError."""
+    if not (path.exists() or path.is_symlink()):
+        return
+    if not overwrite:
+        raise BagError(f"{path}: already exists (use --overwrite)")
+    why = _not_our_bag(path)
+    if why:
+        raise BagError(f"{path}: refusing to overwrite: {why}")
+    _remove_bag(path)
+
+
+# custom_data key in the metadata of every bag hop-monitor writes (value: the command)
+WRITTEN_BY = "hop_monitor.written_by"
+
+
+def _not_our_bag(path: Path) -> str | None:
+    """None if ``path`` is a bag directory hop-monitor wrote (metadata.yaml plus exactly the storage files it
+    lists, regular files only; WRITTEN_BY in custom_data, or -- bags from before the marker -- written by
+    rosbags with only hop_monitor topics); otherwise why not, in a few words."""
+    import os
+
+    import yaml
+
+    if path.is_symlink():
+        return "it is a symbolic link, not a bag directory"
+    if not path.is_dir():
+        return "it is not a directory (a rosbag2 bag is a directory)"
+    try:
+        entries = sorted(os.listdir(path))
+    except OSError as exc:
+        return f"cannot list it ({exc.strerror or exc})"
+    some = lambda names: ", ".join(sorted(names)[:3]) + (", ..." if len(names) > 3 else "")  # noqa: E731
+    if "metadata.yaml" not in entries:
+        return "it is not a rosbag2 bag (no metadata.yaml)" + (f"; it holds {some(entries)}" if entries else "")
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        files = list(info["relative_file_paths"])
+        topics = {t["topic_metadata"]["name"] for t in info.get("topics_with_message_count") or []}
+    except Exception:
+        return "its metadata.yaml is not rosbag2 metadata"
+    if not all(isinstance(f, str) and f == Path(f).name and f not in ("", ".", "..", "metadata.yaml") for f in files):
+        return "its metadata.yaml names storage files outside the bag directory"
+    extra = set(entries) - {"metadata.yaml", *files}
+    if extra:
+        return f"it holds files that are not part of the bag ({some(extra)})"
+    for name in entries:
+        if (path / name).is_symlink() or not (path / name).is_file():
+            return f"{name} in it is not a regular file"
+    custom = info.get("custom_data")
+    if isinstance(custom, dict) and WRITTEN_BY in custom:
+        return None
+    if info.get("ros_distro") == "rosbags" and topics <= {f"/{k}" for k in INPUTS} | set(OUTPUT_TOPICS):
+        return None  # written by hop-monitor before the marker existed
+    return f"it is a bag hop-monitor did not write (no {WRITTEN_BY} in its custom_data)"
+
+
+def _remove_bag(path: Path) -> None:
+    """Delete a bag ``_not_our_bag`` accepted: its storage files, metadata.yaml last, then the directory."""
+    import yaml
+
+    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    for name in info["relative_file_paths"]:
+        (path / name).unlink(missing_ok=True)
+    (path / "metadata.yaml").unlink()
+    path.rmdir()
+
+
+def _discard_partial(path: Path) -> None:
+    """Best effort: remove the bag this very call started at ``path`` and could not finish -- only the files
+    rosbags names after the bag (and metadata.yaml), then the directory if that left it empty."""
+    try:
+        for p in path.iterdir():
+            if p.is_file() and (p.name.startswith(path.name + ".") or p.name in ("metadata.yaml", "metadata.yaml.tmp")):
+                p.unlink()
+        path.rmdir()
+    except OSError:
+        pass
 
 
 # ---------------------------------------------------------------- serialization helpers
@@ -108,16 +187,26 @@ def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str 
                 compress: bool = False) -> dict[str, Any]:
     """Write scenario telemetry: /speed (m/s), /grade (%), /payload (t), std_msgs/Float64, at ``rate_hz``."""
     path = Path(path)
-    _prepare_out(path, overwrite)
     tel = generate(scenario, rate_hz=rate_hz, seed=seed, duration_s=duration_s, loops=loops)
-    with open_writer(path, storage, compress) as w:
-        conns = {k: w.add_connection(f"/{k}", "std_msgs/msg/Float64", typestore=TYPESTORE,
-                                     offered_qos_profiles=[sensor_qos()]) for k in ("speed", "grade", "payload")}
-        for i, t in enumerate(tel.t_s):
-            stamp = BAG_EPOCH_NS + int(round(t * 1e9))
-            for k, conn in conns.items():
-                if tel.sent[k][i]:
-                    w.write(conn, stamp, _f64(tel.meas[k][i]))
+    _prepare_out(path, overwrite)  # after the input checks: a bad argument deletes nothing
+    started = False
+    try:
+        with open_writer(path, storage, compress) as w:
+            started = True
+            w.set_custom_data(WRITTEN_BY, f"hop-monitor synth {scenario}")
+            conns = {k: w.add_connection(f"/{k}", "std_msgs/msg/Float64", typestore=TYPESTORE,
+                                         offered_qos_profiles=[sensor_qos()]) for k in ("speed", "grade", "payload")}
+            for i, t in enumerate(tel.t_s):
+                stamp = BAG_EPOCH_NS + int(round(t * 1e9))
+                for k, conn in conns.items():
+                    if tel.sent[k][i]:
+                        w.write(conn, stamp, _f64(tel.meas[k][i]))
+    except BaseException as exc:  # interrupted or failed: no half-written bag left behind
+        if started:
+            _discard_partial(path)
+        if isinstance(exc, KeyboardInterrupt):
+            raise KeyboardInterrupt(f"{path}: no bag written") from None
+        raise
     return {"scenario": scenario, "description": SCENARIOS[scenario].description, "seed": seed,
             "storage": storage, "rate_hz": rate_hz, "duration_s": tel.duration_s,
             "truck_overrides": tel.overrides}
@@ -140,14 +229,61 @@ class InputMessages:
         return int(self.which.size)
 
 
+_STORAGE_SUFFIXES = (".mcap", ".db3", ".mcap.zstd", ".db3.zstd")
+
+
+def _metadata_problem(meta: Path) -> str | None:
+    """What is wrong with a bag's metadata.yaml at first sight (rosbags' own errors are terse), or None."""
+    import yaml
+    try:
+        doc = yaml.safe_load(meta.read_bytes())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        return f"not valid YAML{where} ({getattr(exc, 'problem', None) or type(exc).__name__})"
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"unreadable ({getattr(exc, 'strerror', None) or type(exc).__name__})"
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        return "no 'rosbag2_bagfile_information' mapping" + ("" if doc else " (the file is empty)")
+    missing = [k for k in ("version", "storage_identifier", "relative_file_paths", "topics_with_message_count")
+               if k not in info]
+    if missing:
+        return f"rosbag2_bagfile_information has no {', '.join(missing)}"
+    return None
+
+
 def _open(path: Path) -> Reader:
     if not path.exists():
         raise BagError(f"{path}: no such bag")
+    if path.is_file():
+        name = path.name.lower()
+        kind = ("an MCAP file" if name.endswith((".mcap", ".mcap.zstd")) else
+                "a sqlite3 bag file" if name.endswith((".db3", ".db3.zstd")) else
+                "the bag's metadata file" if name == "metadata.yaml" else "a file")
+        if (path.parent / "metadata.yaml").is_file():
+            raise BagError(f"{path} is {kind}: pass its bag directory {path.parent}")
+        raise BagError(f"{path} is {kind}, not a rosbag2 bag directory (metadata.yaml + storage files)"
+                       + (": put it in a directory of its own and run ros2 bag reindex on that"
+                          if kind != "a file" else ""))
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        files = sorted(p.name for p in path.iterdir() if p.is_file() and p.name.lower().endswith(_STORAGE_SUFFIXES))
+        if files:
+            raise BagError(f"{path}: cannot open bag: no metadata.yaml, only {', '.join(files[:3])}"
+                           f"{' ...' if len(files) > 3 else ''} (rebuild it with: ros2 bag reindex {path})")
+        raise BagError(f"{path}: cannot open bag: not a rosbag2 bag directory (no metadata.yaml)")
+    problem = _metadata_problem(meta)
+    if problem:
+        raise BagError(f"{path}: cannot open bag: metadata.yaml is not valid rosbag2 metadata: {problem}")
     try:
         reader = Reader(path)
         reader.open()
     except Exception as exc:  # rosbags raises several types for broken bags
-        raise BagError(f"{path}: cannot open bag ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+        detail = str(exc).splitlines()[0] if str(exc) else "no detail"
+        if "metadata" in detail.lower() or "yaml" in detail.lower():
+            raise BagError(f"{path}: cannot open bag: metadata.yaml is not valid rosbag2 metadata: {detail}") from None
+        raise BagError(f"{path}: cannot open bag ({type(exc).__name__}: {detail})") from None
     return reader
 
 
@@ -251,12 +387,13 @@ def _read_inputs(path: Path, params: Mapping[str, Any], topics: Mapping[str, str
         except Exception as exc:
             raise BagError(f"{path}: topic {conn.topic}: a message does not decode as {conn.msgtype} "
                            f"({type(exc).__name__})") from None
-        if name == "grade" and grade_unit == "percent":
-            value[sel] = grade_percent_to_rad(value[sel])  # what grade_to_rad does per message, bit for bit
+        if name == "grade" and grade_unit == "percent":  # reading_to_si(grade_to_rad, ...) per message, bit for bit
+            raw = value[sel]
+            value[sel] = np.where(np.isfinite(raw), grade_percent_to_rad(raw), raw)
         elif name == "grade":
-            value[sel] = [grade_to_rad(x, grade_unit) for x in value[sel]]
+            value[sel] = [reading_to_si(grade_to_rad, x, grade_unit) for x in value[sel]]
         elif name == "payload" and payload_unit != "kg":
-            value[sel] = [payload_to_kg(x, payload_unit) for x in value[sel]]
+            value[sel] = [reading_to_si(payload_to_kg, x, payload_unit) for x in value[sel]]
     which = np.array([INPUTS.index(conns[cid][0]) for cid in order], dtype=np.int64)[connection] \
         if connection.size else connection
     by_time = np.argsort(receive_ns, kind="stable")  # stable: keeps storage order for equal stamps
@@ -347,8 +484,9 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
     worst = int(np.nanargmin(np.where(finite, margins, np.inf))) if finite.any() else None
     episodes = []
     start = None
+    alarms = [r.alarm for r in res.results] + [False]
     for i, v in enumerate(verdicts + ["END"]):
-        warn = v in ("POTENTIALLY_UNSTABLE", "UNSTABLE")
+        warn = v in ("POTENTIALLY_UNSTABLE", "UNSTABLE") and alarms[i]  # the raised (debounced) warning
         if warn and start is None:
             start = i
         elif not warn and start is not None:
@@ -383,16 +521,22 @@ def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = No
     s = _series(res)
     n = len(res.results)
     g = lambda x: "nan" if not np.isfinite(x) else f"{x:.6g}"  # noqa: E731
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TIMELINE_FIELDS)
-        for i, r in enumerate(res.results):
-            w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name, r.level.name,
-                        repr(r.margin), repr(r.robust_margin), repr(r.zeta_min), repr(r.frequency_hz),
-                        repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps), g(s["speed_mps"][i]),
-                        g(s["accel_mps2"][i]), g(s["grade_percent"][i]), g(s["payload_t"][i]), r.message])
-            if progress and (i % 2000 == 0 or i == n - 1):
-                progress("timeline.csv", i + 1, n)
+    tmp = path.with_name(f".{path.name}.partial")  # ``path`` appears only complete
+    try:
+        with tmp.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(TIMELINE_FIELDS)
+            for i, r in enumerate(res.results):
+                w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name,
+                            r.level.name, repr(r.margin), repr(r.robust_margin), repr(r.zeta_min),
+                            repr(r.frequency_hz), repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps),
+                            g(s["speed_mps"][i]), g(s["accel_mps2"][i]), g(s["grade_percent"][i]),
+                            g(s["payload_t"][i]), r.message])
+                if progress and (i % 2000 == 0 or i == n - 1):
+                    progress("timeline.csv", i + 1, n)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False,
@@ -404,7 +548,8 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
     F64MA = T["std_msgs/msg/Float64MultiArray"]
     ser = TYPESTORE.serialize_cdr
     throttle = DiagnosticsThrottle()
-    with open_writer(path, storage, compress) as w:
+    with open_writer(path, storage, compress) as w:  # an exception aborts it: no metadata.yaml, never complete-looking
+        w.set_custom_data(WRITTEN_BY, "hop-monitor replay")
         msgs = res.inputs
         # the input topics exactly as recorded
         inputs = [w.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[sensor_qos()])
@@ -434,26 +579,75 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
             if throttle.due(r, res.settings.diagnostics_period_s):
                 status = [DiagStatus(level=int(lv), name=n, message=msg, hardware_id=hw,
                                      values=[KeyValue(key=k, value=str(v)) for k, v in vals.items()])
-                          for n, lv, msg, hw, vals in diagnostic_statuses(r, res.truck.id, res.info["topics"])]
+                          for n, lv, msg, hw, vals in diagnostic_statuses(r, res.truck.id, res.info["topics"],
+                                                                              node_name="/hop_monitor")]
                 w.write(outs["/diagnostics"], t_ns, ser(DiagArray(header=Header(stamp=_time(t_ns), frame_id=""),
                                                                   status=status), "diagnostic_msgs/msg/DiagnosticArray"))
 
 
 def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag: bool = True,
                          storage: str = "mcap", plot: bool = True, progress: Progress | None = None) -> dict[str, Any]:
-    """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary."""
+    """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary.
+
+    All are written in ``out_dir/.replay-partial/`` and renamed into ``out_dir`` once all are complete,
+    summary.json last (the "complete" marker): an interrupted or failed run leaves none of them. Outputs of
+    an earlier run in ``out_dir`` are removed first, by name, summary.json first; an existing results_bag/
+    only if it is a bag hop-monitor wrote (anything else there is refused: BagError, nothing touched)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summ = summarize(res)
-    (out / "summary.json").write_text(json.dumps(summ, indent=2))
-    write_timeline(res, out / "timeline.csv", progress)
-    if plot:
-        from .plots import replay_report
-        s = _series(res)
-        replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
-                      f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})", out / "report.png")
-    if results_bag:
-        bag = out / "results_bag"
-        _prepare_out(bag, overwrite=True)
-        write_results_bag(res, bag, storage, progress=progress)
+    files = ("summary.json", "timeline.csv", "report.png")
+    for name in files:
+        if (out / name).is_dir() and not (out / name).is_symlink():
+            raise BagError(f"{out / name}: is a directory, not an output of hop-monitor replay (use another --out)")
+    bag = out / "results_bag"
+    stale_bag = bag.exists() or bag.is_symlink()
+    why = _not_our_bag(bag) if stale_bag else None
+    if why and results_bag:
+        raise BagError(f"{bag}: refusing to replace it: {why}")
+    stage = out / ".replay-partial"
+    _clear_partial_dir(stage, files, strict=True)  # left by a killed run
+    for name in files:
+        (out / name).unlink(missing_ok=True)
+    if stale_bag and not why:
+        _remove_bag(bag)
+    stage.mkdir()
+    try:
+        summ = summarize(res)
+        write_timeline(res, stage / "timeline.csv", progress)
+        if plot:
+            from .plots import replay_report
+            s = _series(res)
+            replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
+                          f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",
+                          stage / "report.png")
+        if results_bag:
+            write_results_bag(res, stage / "results_bag", storage, progress=progress)
+        (stage / "summary.json").write_text(json.dumps(summ, indent=2))
+        for name in ("timeline.csv", "report.png", "results_bag", "summary.json"):  # summary.json last
+            if (stage / name).exists():
+                (stage / name).replace(out / name)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"no replay outputs written to {out} (incomplete ones discarded)") from None
+    finally:
+        _clear_partial_dir(stage, files, strict=False)
     return summ
+
+
+def _clear_partial_dir(stage: Path, files: tuple[str, ...], strict: bool) -> None:
+    """Remove ``write_replay_outputs``' staging directory: the named files, their ``.partial`` temporaries and
+    a results_bag/ (finished or not); with ``strict``, anything else in it is refused (BagError)."""
+    if not (stage.exists() or stage.is_symlink()):
+        return
+    if stage.is_dir() and not stage.is_symlink():
+        for p in stage.iterdir():
+            if p.name == "results_bag" and p.is_dir() and not p.is_symlink():
+                _remove_bag(p) if _not_our_bag(p) is None else _discard_partial(p)
+            elif (p.is_file() or p.is_symlink()) and (p.name in files or p.name in {f".{f}.partial" for f in files}):
+                p.unlink()
+        try:
+            stage.rmdir()
+            return
+        except OSError:
+            pass
+    if strict:
+        raise BagError(f"{stage}: holds files hop-monitor did not write there; remove it or use another --out")

@@ -7,8 +7,11 @@ exit with code 2 (no traceback unless ``--debug``).
 from __future__ import annotations
 
 import argparse
+import time
 import json
 import math
+import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -20,6 +23,8 @@ from .operating_point import Feasibility, grade_percent_to_rad
 from .params import parse_override
 from .stability import ModelOptions, evaluate
 from .truck import load_truck
+
+_STARTED = time.perf_counter()  # the command's start, for the whole-command time it prints
 
 __all__ = ["main", "point_report", "format_point_table"]
 
@@ -42,6 +47,95 @@ def _finite(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"'{text}' is not finite")
     return value
+
+
+def _in_range(lo: float | None, hi: float | None, unit: str = "", *, lo_open: bool = False,
+              integer: bool = False):
+    """An argparse type: a finite number (an integer with ``integer``) in [lo, hi] ((lo, hi] with ``lo_open``)."""
+    u = f" {unit}" if unit else ""
+
+    def parse(text: str) -> float | int:
+        if integer:
+            try:
+                value: float | int = int(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
+        else:
+            value = _finite(text)
+        if (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
+            if hi is None:
+                allowed = f"{'>' if lo_open else '>='} {lo:g}{u}"
+            elif lo is None:
+                allowed = f"<= {hi:g}{u}"
+            else:
+                allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]{u}"
+            raise argparse.ArgumentTypeError(f"{text}{u} is out of range: allowed {allowed}")
+        return value
+    parse.__name__ = "integer" if integer else "number"
+    return parse
+
+
+# Physical bounds of the command-line inputs (stated in --help).
+MAX_SPEED_MPS = 60.0  # 216 km/h, as monitor.top_speed_mps; haul trucks top out near 65 km/h
+MAX_GRADE_PERCENT = 100.0  # 45 degrees; haul roads stay under about 20 %
+MAX_ACCEL_MPS2 = 10.0  # about 1 g, beyond any traction limit
+MAX_SPEEDUP = 1000.0  # sim time vs wall time in demo/record
+MAX_RATE_HZ = 1000.0
+MAX_SYNTH_DURATION_S = 86_400.0
+MAX_SYNTH_SAMPLES = 5_000_000  # per topic (rate x duration): an hour at 1000 Hz, a day at 50 Hz
+_SCHEDULER = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def _scheduler_address(text: str) -> str:
+    m = _SCHEDULER.match(text.strip())
+    if not m or not 1 <= int(m.group(1)) <= 65535:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a Dask scheduler address: expected tcp://HOST:PORT "
+                                         "(e.g. tcp://10.0.0.5:8786)")
+    return text.strip()
+
+
+def _out_path(kind: str):
+    """An argparse type for an output path: ``kind`` 'dir' (must be a directory if it exists) or 'bag'
+    (an existing path is handled by --overwrite); either way it must be creatable: the nearest existing
+    ancestor a writable directory. (Whatever still fails when writing, e.g. in /proc, is reported by main.)"""
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError("the output path is empty")
+        p = Path(text)
+        if kind == "dir" and p.exists() and not p.is_dir():
+            raise argparse.ArgumentTypeError(f"'{text}' is a file, not a directory")
+        anc = p.parent if p.exists() else p
+        anc = Path(os.path.abspath(anc))
+        while not anc.exists() and anc != anc.parent:
+            anc = anc.parent
+        if not anc.is_dir():
+            raise argparse.ArgumentTypeError(f"'{text}' cannot be created: {anc} is a file, not a directory")
+        if not os.access(anc, os.W_OK | os.X_OK):
+            raise argparse.ArgumentTypeError(f"'{text}' cannot be created: {anc} is not writable")
+        return text
+    parse.__name__ = "path"
+    return parse
+
+
+def _check_args(args: argparse.Namespace) -> str | None:
+    """Checks that involve more than one argument; the problem in one line, or None."""
+    if args.command == "synth" and args.duration is not None and args.duration * args.rate_hz > MAX_SYNTH_SAMPLES:
+        return (f"--duration {args.duration:g} s at --rate-hz {args.rate_hz:g} is "
+                f"{args.duration * args.rate_hz:,.0f} samples per topic: beyond the limit of {MAX_SYNTH_SAMPLES:,}")
+    return None
+
+
+def _json_safe(x: Any) -> Any:
+    """JSON-ready copy: NaN and infinities (no value: infeasible point, undefined criterion) become null."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 # ---------------------------------------------------------------- point
@@ -148,7 +242,8 @@ def _cmd_point(args: argparse.Namespace) -> int:
     speed_mps = args.speed_mps if args.speed_mps is not None else args.speed_kmh / KMH_PER_MPS
     r = point_report(speed_mps, args.grade_percent, args.payload_t, config=args.config,
                      overrides=args.set, accel_mps2=args.accel_mps2, power_advisory=args.power_advisory)
-    print(json.dumps(r, indent=2, default=_json_default) if args.json else format_point_table(r))
+    print(json.dumps(_json_safe(r), indent=2, default=_json_default, allow_nan=False) if args.json
+          else format_point_table(r))
     return 0
 
 
@@ -178,13 +273,18 @@ def build_parser() -> argparse.ArgumentParser:
                         epilog="Example: hop-monitor point --speed-kmh 40 --grade-percent 10 --payload-t 227 "
                                "--set tyre_damping_rear_n_s_per_m=50000")
     speed = pt.add_mutually_exclusive_group(required=True)
-    speed.add_argument("--speed-kmh", type=_finite, metavar="KMH", help="ground speed in km/h")
-    speed.add_argument("--speed-mps", type=_finite, metavar="MPS", help="ground speed in m/s")
-    pt.add_argument("--grade-percent", type=_finite, required=True, metavar="PCT",
-                    help="road grade in percent, positive uphill")
-    pt.add_argument("--payload-t", type=_finite, required=True, metavar="T", help="payload in metric tonnes")
-    pt.add_argument("--accel-mps2", type=_finite, default=0.0, metavar="A",
-                    help="longitudinal acceleration (model.md extension; default 0 = steady state)")
+    speed.add_argument("--speed-kmh", type=_in_range(0.0, MAX_SPEED_MPS * KMH_PER_MPS, "km/h"), metavar="KMH",
+                       help=f"ground speed in km/h, 0 to {MAX_SPEED_MPS * KMH_PER_MPS:g}")
+    speed.add_argument("--speed-mps", type=_in_range(0.0, MAX_SPEED_MPS, "m/s"), metavar="MPS",
+                       help=f"ground speed in m/s, 0 to {MAX_SPEED_MPS:g}")
+    pt.add_argument("--grade-percent", type=_in_range(-MAX_GRADE_PERCENT, MAX_GRADE_PERCENT, "%"), required=True,
+                    metavar="PCT", help=f"road grade in percent, positive uphill, -{MAX_GRADE_PERCENT:g} to "
+                                        f"{MAX_GRADE_PERCENT:g} (45 deg)")
+    pt.add_argument("--payload-t", type=_in_range(0.0, None, "t"), required=True, metavar="T",
+                    help="payload in metric tonnes, 0 to 1.5 x the truck's capacity (where the monitor clips)")
+    pt.add_argument("--accel-mps2", type=_in_range(-MAX_ACCEL_MPS2, MAX_ACCEL_MPS2, "m/s^2"), default=0.0,
+                    metavar="A", help=f"longitudinal acceleration in m/s^2, -{MAX_ACCEL_MPS2:g} to {MAX_ACCEL_MPS2:g} "
+                                      "(docs/model.md eq. 2.19; default 0 = steady state)")
     pt.add_argument("--config", metavar="YAML", help="ROS 2 params file (default: reference truck)")
     pt.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter, e.g. tyre_damping_rear_n_s_per_m=50000 or "
@@ -197,24 +297,36 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="the sensitivity study: counts, criteria, frequency bands, plots",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
                         description="Classify every case of a parameter grid (default: the reference study of "
-                                    "model.md §5, 2 x 33,203,125 cases) with the Routh-Hurwitz fast path; compute "
+                                    "docs/model.md §5, 2 x 33,203,125 cases, with the source's conventions: preset "
+                                    "thesis; --preset physical for this project's choices) with the Routh-Hurwitz fast path; compute "
                                     "eigenvalues only for unstable cases and a root-locus sample. Writes counts.json, "
                                     "table.txt, unstable_cases.csv, histograms_*.png and root_locus.png to --out.",
-                        epilog="Examples:\n  hop-monitor sweep --out study\n"
+                        epilog="Examples:\n  hop-monitor sweep --out study                    # thesis preset\n"
+                               "  hop-monitor sweep --preset physical --out study_physical\n"
                                "  hop-monitor sweep --scenario full --grid my_grid.yaml --out fine --workers 2\n"
                                "  hop-monitor sweep --out study --resume          # after Ctrl-C: finish the rest\n"
                                "  hop-monitor sweep --cross-check 1000000        # fast path vs eigenvalues\n"
                                "  hop-monitor sweep --scheduler tcp://10.0.0.5:8786 --out big   # Dask cluster")
     sw.add_argument("--scenario", default="both", metavar="NAME",
                     help="scenario of the grid to run: empty, full, or both (default; all scenarios)")
-    sw.add_argument("--grid", metavar="YAML", help="grid file (default: config/reference_grid.yaml)")
+    gsel = sw.add_mutually_exclusive_group()
+    gsel.add_argument("--grid", metavar="YAML", help="grid file (default: the thesis preset, config/reference_grid.yaml)")
+    gsel.add_argument("--preset", choices=("thesis", "physical"), default=None,
+                      help="a shipped grid: thesis (default; config/reference_grid.yaml: the source's conventions, "
+                           "reproduces the published feasibility rows) or physical (config/physical_grid.yaml: "
+                           "percent grades, km/h, ground speed, slip in the power check, no full pitch)")
     sw.add_argument("--config", metavar="YAML", help="truck params file (default: reference truck)")
-    sw.add_argument("--out", default="sweep_out", metavar="DIR", help="output directory (default: sweep_out)")
-    sw.add_argument("--workers", type=int, default=None, metavar="N", help="processes (default: all cores)")
+    sw.add_argument("--out", type=_out_path("dir"), default=None, metavar="DIR",
+                    help="output directory (default: sweep_out)")
+    sw.add_argument("--workers", type=_in_range(1, 256, integer=True), default=None, metavar="N",
+                    help="processes, 1 to 256 (default: all cores; never more than the cores or the chunks)")
     sw.add_argument("--resume", action="store_true", help="reuse the chunk results already in DIR")
-    sw.add_argument("--scheduler", metavar="ADDRESS", help="run chunks on a Dask distributed scheduler")
-    sw.add_argument("--cross-check", type=int, metavar="N", default=None,
-                    help="instead of the study: compare fast path and eigenvalues on >= N grid cases")
+    sw.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS",
+                    help="run chunks on a Dask distributed scheduler, tcp://HOST:PORT")
+    sw.add_argument("--scheduler-timeout", type=_in_range(0.0, 600.0, "s", lo_open=True), default=5.0, metavar="S",
+                    help="give up connecting to the scheduler after S seconds (default 5)")
+    sw.add_argument("--cross-check", type=_in_range(1, None, integer=True), metavar="N", default=None,
+                    help="instead of the study: compare fast path and eigenvalues on >= N grid cases (N >= 1)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=_cmd_sweep)
 
@@ -225,11 +337,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "Scenarios:\n" + "\n".join(f"  {k:22s} {v}" for k, v in _scenarios().items()),
                         epilog="Example: hop-monitor synth haul_cycle --out bags/haul_cycle --storage sqlite3")
     sy.add_argument("scenario", choices=list(_scenarios()), metavar="SCENARIO", help="one of: " + ", ".join(_scenarios()))
-    sy.add_argument("--out", required=True, metavar="BAG", help="bag directory to create")
+    sy.add_argument("--out", type=_out_path("bag"), required=True, metavar="BAG", help="bag directory to create")
     sy.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    sy.add_argument("--seed", type=int, default=0)
-    sy.add_argument("--rate-hz", type=_finite, default=10.0, help="sample rate of every input (default 10)")
-    sy.add_argument("--duration", type=_finite, default=None, metavar="S", help="seconds (default: one scenario)")
+    sy.add_argument("--seed", type=_in_range(0, None, integer=True), default=0, help="random seed, >= 0 (default 0)")
+    sy.add_argument("--rate-hz", type=_in_range(0.0, MAX_RATE_HZ, "Hz", lo_open=True), default=10.0,
+                    help=f"sample rate of every input, > 0 and <= {MAX_RATE_HZ:g} (default 10)")
+    sy.add_argument("--duration", type=_in_range(0.0, MAX_SYNTH_DURATION_S, "s", lo_open=True), default=None,
+                    metavar="S", help=f"seconds, > 0 and <= {MAX_SYNTH_DURATION_S:g}, at most "
+                                      f"{MAX_SYNTH_SAMPLES:,} samples (default: one scenario)")
     sy.add_argument("--overwrite", action="store_true")
     sy.add_argument("--compress", action="store_true", help="zstd file compression (smaller; ros2 bag reads it)")
     sy.set_defaults(func=_cmd_synth)
@@ -242,7 +357,8 @@ def build_parser() -> argparse.ArgumentParser:
                         epilog="Examples:\n  hop-monitor replay bags/synth/haul_cycle --out replay_haul\n  hop-monitor replay bags/synth/haul_cycle --estimator filterpy --no-bag --no-plot\n"
                                "  hop-monitor replay truck7.mcap_dir --speed-topic /can/speed --set input.grade_unit=degrees")
     rp.add_argument("bag", metavar="BAG", help="rosbag2 bag directory")
-    rp.add_argument("--out", default=None, metavar="DIR", help="output directory (default: replay_<bag name>)")
+    rp.add_argument("--out", type=_out_path("dir"), default=None, metavar="DIR",
+                    help="output directory (default: replay_<bag name>)")
     rp.add_argument("--config", metavar="YAML", help="truck/monitor params file (default: reference truck)")
     rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     for k in ("speed", "grade", "payload"):
@@ -272,10 +388,12 @@ def build_parser() -> argparse.ArgumentParser:
                                     "hop_monitor_node on the synthetic publisher (sim time) and records one run.",
                         epilog="Examples:\n  hop-monitor record --out live --duration 60\n"
                                "  hop-monitor record --out bags/live_haul_cycle --scenario haul_cycle")
-    rc.add_argument("--out", required=True, metavar="BAG")
-    rc.add_argument("--duration", type=_finite, default=60.0, metavar="S", help="wall seconds (without --scenario)")
+    rc.add_argument("--out", type=_out_path("bag"), required=True, metavar="BAG")
+    rc.add_argument("--duration", type=_in_range(0.0, None, "s", lo_open=True), default=60.0, metavar="S",
+                    help="wall seconds, > 0 (without --scenario; default 60)")
     rc.add_argument("--scenario", choices=list(_scenarios()), default=None)
-    rc.add_argument("--speedup", type=_finite, default=5.0, help="sim-time speed with --scenario (default 5)")
+    rc.add_argument("--speedup", type=_in_range(0.0, MAX_SPEEDUP, lo_open=True), default=5.0, metavar="X",
+                    help=f"sim-time speed with --scenario, > 0 and <= {MAX_SPEEDUP:g} (default 5)")
     rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     rc.add_argument("--overwrite", action="store_true")
     rc.add_argument("--compress", action="store_true", help="zstd file compression")
@@ -284,11 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
     dm = sub.add_parser("demo", help="live node on synthetic telemetry, margins echoed like ros2 topic echo",
                         description="Start hop_monitor_node on the default truck plus a synthetic telemetry "
                                     "publisher driving a haul cycle, and print the margin/verdict stream.")
-    dm.add_argument("--duration", type=_finite, default=None, metavar="S",
-                    help="seconds of telemetry to run (default: one whole haul cycle)")
+    dm.add_argument("--duration", type=_in_range(0.0, None, "s", lo_open=True), default=None, metavar="S",
+                    help="seconds of telemetry to run, > 0 (default: one whole haul cycle)")
     dm.add_argument("--forever", action="store_true", help="loop the haul cycle until Ctrl-C")
-    dm.add_argument("--speedup", type=_finite, default=10.0, metavar="X",
-                    help="sim time (/clock) runs X times faster than wall time (default 10)")
+    dm.add_argument("--speedup", type=_in_range(0.0, MAX_SPEEDUP, lo_open=True), default=10.0, metavar="X",
+                    help=f"sim time (/clock) runs X times faster than wall time, > 0 and <= {MAX_SPEEDUP:g} "
+                         "(default 10)")
     dm.set_defaults(func=_cmd_demo)
     return p
 
@@ -296,18 +415,30 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from . import sweep
 
-    grid = sweep.load_grid(args.grid)
     truck, params = load_truck(args.config)
+    grid_path = args.grid if args.grid is not None else sweep.preset_grid_path(args.preset or "thesis")
+    grid = sweep.load_grid(grid_path, truck=truck)
+    # the grid's model: and truck: blocks go on top of these inside run_sweep / cross_check
     options = ModelOptions.from_params(params, zeta_sm=grid.zeta_sm)
-    if args.workers is not None and args.workers < 1:
-        raise HopMonitorError(f"--workers {args.workers} must be >= 1")
     if args.cross_check is not None:
         r = sweep.cross_check(grid, args.cross_check, truck=truck, options=options, progress=not args.no_progress)
         print(json.dumps(r, indent=2))
         return 0 if r["differ_far"] == 0 else 1
     names = None if args.scenario == "both" else [args.scenario]
+    if args.out is None:  # checked only now: --cross-check writes nothing
+        try:
+            args.out = _out_path("dir")("sweep_out")
+        except argparse.ArgumentTypeError as exc:
+            raise HopMonitorError(f"--out (default): {exc}") from None
+    if args.workers is not None and not args.scheduler:
+        n_chunks = sum(len(sc.chunks()) for n, sc in grid.scenarios.items() if names is None or n in names)
+        used = sweep.usable_workers(args.workers, n_chunks)
+        if n_chunks and used < args.workers:  # (no chunks: an unknown --scenario, refused by run_sweep)
+            sys.stderr.write(f"hop-monitor sweep: note: --workers {args.workers}: using {used} "
+                             f"({sweep.usable_cores()} cores, {n_chunks} chunks)\n")
     res = sweep.run_sweep(grid, args.out, truck=truck, options=options, scenarios=names, workers=args.workers,
-                          resume=args.resume, scheduler=args.scheduler, progress=not args.no_progress)
+                          resume=args.resume, scheduler=args.scheduler, progress=not args.no_progress,
+                          scheduler_timeout_s=args.scheduler_timeout)
     summ = sweep.write_report(res, args.out)
     print(sweep.format_table(summ))
     print(f"outputs in {args.out}/: counts.json table.txt unstable_cases.csv histograms_unstable.png "
@@ -365,8 +496,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                                 progress=None if args.no_progress else out_progress)
     for b in bars.values():
         b.close()
-    print(f"{summ['duration_s']:.1f} s of bag in {wall:.2f} s ({summ['duration_s'] / wall:.0f}x real time), "
-          f"{summ['cycles']} cycles")
+    whole = time.perf_counter() - _STARTED
+    span = summ["duration_s"]
+    print(f"{span:.1f} s of bag, {summ['cycles']} cycles: analysis {wall:.2f} s ({span / wall:.0f}x real time), "
+          f"outputs {time.perf_counter() - t0 - wall:.2f} s, whole command {whole:.2f} s ({span / whole:.0f}x)")
     print("time in verdict: " + ", ".join(f"{k} {v:.1f} s" for k, v in summ["time_s"].items()))
     if summ["worst_margin"]:
         w = summ["worst_margin"]
@@ -389,11 +522,16 @@ def _cmd_record(args: argparse.Namespace) -> int:
         info = record_live_demo(args.out, scenario=args.scenario, speedup=args.speedup, storage=args.storage,
                                 overrides=dict(SCENARIOS[args.scenario].overrides), overwrite=args.overwrite,
                                 compress=args.compress)
-        print(f"recorded {info['messages']} messages of the live node into {args.out}")
+        what = "messages of the live node"
     else:
-        n = record(args.out, duration_s=args.duration, storage=args.storage, overwrite=args.overwrite,
-                   compress=args.compress)
-        print(f"recorded {n} messages into {args.out}")
+        info = {}
+        record(args.out, duration_s=args.duration, storage=args.storage, overwrite=args.overwrite,
+               compress=args.compress, stats=info)
+        what = "messages"
+    # stopped by Ctrl-C / SIGTERM: the bag is closed and complete up to then (as ros2 bag record), exit 0
+    stopped = f"stopped by {info['stopped_by']} after {info['seconds']:.1f} s: " if info["stopped_by"] else ""
+    per_topic = ", ".join(f"{t} {n}" for t, n in info["topics"].items() if n)
+    print(f"{stopped}recorded {info['messages']} {what} into {args.out}" + (f" ({per_topic})" if per_topic else ""))
     return 0
 
 
@@ -409,14 +547,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    problem = _check_args(args)
+    if problem:
+        sys.stderr.write(f"hop-monitor {args.command}: error: {problem} (see --help)\n")
+        return 2
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return rc
+    except BrokenPipeError:
+        # stdout's reader went away (``| head``): stop quietly, as a tool killed by SIGPIPE does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + 13
     except HopMonitorError as exc:
         if args.debug:
             raise
         sys.stderr.write(f"hop-monitor {args.command}: error: {exc}\n")
         return 2
-    except KeyboardInterrupt:
+    except OSError as exc:  # the file system said no: unwritable --out, full disk, /proc ...
+        if args.debug:
+            raise
+        what = f"{exc.filename}: " if exc.filename else ""
+        sys.stderr.write(f"hop-monitor {args.command}: error: {what}{exc.strerror or exc}\n")
+        return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C: one line, no traceback (the library says what is kept, if it can)
+        tqdm = getattr(sys.modules.get("tqdm"), "tqdm", None)
+        for bar in list(getattr(tqdm, "_instances", ())):  # end open progress bars' lines first
+            bar.close()
+        sys.stderr.write(f"hop-monitor {args.command}: interrupted: {exc or 'stopped before it finished'}\n")
         return 130
 
 

@@ -37,7 +37,7 @@ _equilibrium = _inline(operating_point.equilibrium)
 _traction = _inline(operating_point.traction)
 _traction_ok = _inline(operating_point.traction_ok)
 _slip = _inline(operating_point.slip)
-_wheel_speed = _inline(operating_point.wheel_speed)
+_speeds = _inline(operating_point.ground_and_wheel_speed)
 _coupling = _inline(dynamics.traction_coupling)
 _damping = _inline(dynamics.damping_entries)
 _stiffness = _inline(dynamics.stiffness_entries)
@@ -82,10 +82,10 @@ def _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
 
 
 @njit(cache=True, error_model="numpy")
-def safe_scan(v, beta, speeds, full_pitch, cos_k, clear):
+def safe_scan(v, beta, speeds, full_pitch, wheel_based, cos_k, clear):
     """clear[j]: steady speed speeds[j] (m/s, accel 0) at grade beta (rad) is STABLE (margin > 0,
     i.e. p Hurwitz and no root with zeta <= zeta_SM; docs/model.md eqs. 4.8, 4.11) and feasible bar power
-    (docs/model.md §7.8)."""
+    (docs/model.md §7.8). ``wheel_based``: the speeds are wheel-based (omega_r0 r_r, §7.12)."""
     h = v[_H]
     ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, 0.0, speeds[0], h)
     m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
@@ -93,7 +93,8 @@ def safe_scan(v, beta, speeds, full_pitch, cos_k, clear):
     k1, k2, k3, k4, k5 = cos_k[1], cos_k[2], cos_k[3], cos_k[4], cos_k[5]
     for j in range(speeds.shape[0]):
         V = speeds[j]
-        G, Q, e = _coupling(lam, N_r, r_r, _wheel_speed(V, r_r, s), h, h_r, V, mu, rho)
+        Vg, omega = _speeds(V, r_r, s, wheel_based)
+        G, Q, e = _coupling(lam, N_r, r_r, omega, h, h_r, Vg, mu, rho)
         c = _damping(v[_CF], v[_CR], a, b, h, h_f, rho, mu, e, G, Q)
         b0, b1, b2, b3, b4 = _monic(m, I, c, k)
         clear[j] = (ok & (V >= MIN_SPEED_MPS) & hurwitz5_all(b0, b1, b2, b3, b4, 1.0)
@@ -112,14 +113,15 @@ _LEVEL_FIELDS = 10  # per CG-height level: feasible, h, h_f, h_r, mu, e, G, Q, N
 
 
 @_inline
-def _levels_state(v, beta, ax, V, levels, out):
+def _levels_state(v, beta, ax, V, wheel_based, levels, out):
     """The operating point of each CG-height level of the set (the only uncertain quantity that moves
     it; docs/model.md §2), and the traction coupling G, Q, e of §3, into out (L, _LEVEL_FIELDS)."""
     r_r, rho = v[_RR], v[_RHO]
     for ih in range(levels.shape[0]):
         h = v[_H] * levels[ih]
         ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, ax, V, h)
-        G, Q, e = _coupling(lam, N_r, r_r, _wheel_speed(V, r_r, s), h, h_r, V, mu, rho)
+        Vg, omega = _speeds(V, r_r, s, wheel_based)
+        G, Q, e = _coupling(lam, N_r, r_r, omega, h, h_r, Vg, mu, rho)
         out[ih, 0] = 1.0 if ok and V >= MIN_SPEED_MPS else 0.0
         out[ih, 1], out[ih, 2], out[ih, 3], out[ih, 4], out[ih, 5] = h, h_f, h_r, mu, e
         out[ih, 6], out[ih, 7], out[ih, 8], out[ih, 9] = G, Q, N_f, N_r
@@ -164,7 +166,7 @@ def _member_pass(v, lvl, inner, full_pitch, z, code):
 
 
 @njit(cache=True, error_model="numpy")
-def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, pivot, iters, code, growing):
+def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, wheel_based, pivot, iters, code, growing):
     """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members: the upper
     end of the bisection bracket on [0, 1] after iters + 1 halvings (exactly ``fastclass.worst_zeta``
     without a hint); (NaN, -1) if there is none. Member ih * L^4 + j: CG height x levels[ih], the rest
@@ -174,7 +176,7 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, pivot, iters, c
     L, n_in = levels.shape[0], inner.shape[1]
     n = L * n_in
     lvl = np.empty((L, _LEVEL_FIELDS))
-    _levels_state(v, beta, ax, V, levels, lvl)
+    _levels_state(v, beta, ax, V, wheel_based, levels, lvl)
     # The bisection on "some member has zeta <= z" follows the path of the least-damped member alone,
     # so it is enough to find that member and bisect it: a tournament. Each round bisects one member,
     # then one SIMD pass over all members finds any below it.
@@ -244,7 +246,7 @@ def _cos_multiples(z):
 
 
 @njit(cache=True, error_model="numpy")
-def cycle_margins(vrows, beta, ax, V, feasible, scan, cos_k, levels, inner, full_pitch, iters, pivot,
+def cycle_margins(vrows, beta, ax, V, feasible, scan, cos_k, levels, inner, full_pitch, wheel_based, iters, pivot,
                   first_unclear, worst_zeta, any_growing, code, growing):
     """Per cycle r (in order): the index of the first scan speed not clear (len(scan): all clear;
     -1: not feasible) and the robust set's least zeta (``robust_worst_zeta``; ``pivot[0]`` carries
@@ -255,15 +257,15 @@ def cycle_margins(vrows, beta, ax, V, feasible, scan, cos_k, levels, inner, full
         if not feasible[r]:
             first_unclear[r], worst_zeta[r] = -1, np.nan
             continue
-        safe_scan(vrows[r], beta[r], scan, full_pitch, cos_k, clear)
+        safe_scan(vrows[r], beta[r], scan, full_pitch, wheel_based, cos_k, clear)
         idx = scan.shape[0]
         for j in range(scan.shape[0]):
             if not clear[j]:
                 idx = j
                 break
         first_unclear[r] = idx
-        z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, pivot[0], iters,
-                                   code, growing)
+        z, arg = robust_worst_zeta(vrows[r], beta[r], ax[r], V[r], levels, inner, full_pitch, wheel_based, pivot[0],
+                                   iters, code, growing)
         if arg >= 0:
             pivot[0] = arg
         worst_zeta[r] = z

@@ -9,6 +9,7 @@ time, so live and offline results agree to the last bit.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, fields, replace
 from typing import Any, Callable, Mapping
 
@@ -25,7 +26,7 @@ from .truck import TruckDescription, VehicleParams
 
 __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
            "MODE_FIELDS", "STATUS_NAME", "DiagnosticsThrottle", "diagnostic_statuses", "grade_to_rad",
-           "payload_to_kg"]
+           "payload_to_kg", "reading_to_si", "format_number"]
 
 INPUTS = ("speed", "grade", "payload")
 STATUS_NAME = "hop_monitor: power hop"
@@ -57,6 +58,7 @@ class MonitorSettings:
     uncertainty_fraction: float = 0.15
     uncertainty_levels: int = 3
     estimator_backend: str = "compiled"  # estimator.backend: filterpy (the node's default) or compiled
+    speed_kind: str = "ground"  # input.speed_kind: the speed input is a ground or a wheel-based speed
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> "MonitorSettings":
@@ -70,13 +72,16 @@ class MonitorSettings:
                     kw[name] = value
         if "estimator.backend" in params:
             kw["estimator_backend"] = params["estimator.backend"]
+        if "input.speed_kind" in params:
+            kw["speed_kind"] = params["input.speed_kind"]
         return cls(**kw)
 
     @property
     def model_options(self) -> ModelOptions:
         # Onboard the power check is advisory: the truck *is* at that speed.
         return ModelOptions(zeta_sm=self.zeta_sm, full_pitch=self.full_pitch,
-                            power_includes_slip=self.power_includes_slip, power_limit_infeasible=False)
+                            power_includes_slip=self.power_includes_slip, power_limit_infeasible=False,
+                            speed_kind=self.speed_kind)
 
 
 class Hysteresis:
@@ -237,6 +242,18 @@ def payload_to_kg(value: float, unit: str) -> float:
     return value * 1000.0 if unit == "tonnes" else float(value)
 
 
+def reading_to_si(convert: Callable[[float, str], float], value: float, unit: str) -> float:
+    """A reading in ``unit`` to SI, keeping what the screening must see: NaN and +-inf stay non-finite
+    (atan(inf) of a percent grade is a finite pi/2, which would pass as merely out of range), and a
+    finite reading stays finite (1e306 t is out of range, not an overflow to inf). The node and the
+    offline replay convert every reading through this."""
+    value = float(value)
+    if not math.isfinite(value):
+        return value
+    out = convert(value, unit)
+    return out if math.isfinite(out) else math.copysign(sys.float_info.max, out)
+
+
 class DiagnosticsThrottle:
     """When to publish /diagnostics: every ``period_s`` of clock time, and at once when the level or
     the verdict changes (or the clock goes back). Shared by the node and the offline replay."""
@@ -253,13 +270,23 @@ class DiagnosticsThrottle:
         return False
 
 
-def diagnostic_statuses(r: "CycleResult", hardware_id: str,
-                        input_names: Mapping[str, str]) -> list[tuple[str, DiagnosticLevel, str, str, dict[str, str]]]:
-    """(name, level, message, hardware_id, key-values) of every status a cycle publishes."""
-    out = [(STATUS_NAME, r.level, r.message, hardware_id, r.values)]
+REJECT_WINDOW_S = 10.0  # an input's "many rejected" warning counts this much recent clock time
+
+
+def status_name(node_name: str, what: str) -> str:
+    """A /diagnostics status name: the node's fully qualified name first (``/truck7/hop_monitor: power
+    hop``), so two monitors' statuses never share a name (aggregators key statuses by name)."""
+    return f"{node_name}: {what}"
+
+
+def diagnostic_statuses(r: "CycleResult", hardware_id: str, input_names: Mapping[str, str],
+                        node_name: str = "/hop_monitor") -> list[tuple[str, DiagnosticLevel, str, str, dict[str, str]]]:
+    """(name, level, message, hardware_id, key-values) of every status a cycle publishes; ``node_name`` is the
+    node's fully qualified name (the offline replay and its results bag use ``/hop_monitor``)."""
+    out = [(status_name(node_name, "power hop"), r.level, r.message, hardware_id, r.values)]
     for s in r.inputs:
-        out.append((f"hop_monitor: input {input_names.get(s.name, s.name)}", s.level, s.message, hardware_id,
-                    s.values))
+        out.append((status_name(node_name, f"input {input_names.get(s.name, s.name)}"), s.level, s.message,
+                    hardware_id, s.values))
     return out
 
 
@@ -423,6 +450,7 @@ class Monitor:
         (n, inputs) and counters (n, inputs, COUNT_FIELDS): decide, evaluate (in chunks), conclude."""
         d = self._decide(now, smp, have)
         d.update(smp=smp, have=have, counts=counts)
+        d.update(self._recent_counts(now, counts))  # windowed counters for the input statuses, in cycle order
         todo = np.flatnonzero(d["kind"] == _EVAL)
         chunk_of, row_of = [-1] * now.size, [0] * now.size
         chunks = []
@@ -482,7 +510,8 @@ class Monitor:
         worst = np.empty(n)
         growing = np.zeros(n, dtype=np.bool_)
         cycle_margins(vrows, grade, accel, speed, feasible, self._scan, self._cos_k, self._levels,
-                      self._inner, s.full_pitch, ROBUST_ITERS, self._pivot, first_unclear, worst, growing,
+                      self._inner, s.full_pitch, s.speed_kind == "wheel", ROBUST_ITERS, self._pivot, first_unclear,
+                      worst, growing,
                       *self._scratch)
         robust = worst - s.zeta_sm
         for r in np.flatnonzero(growing):
@@ -497,8 +526,8 @@ class Monitor:
         """Growing members of the robust set cannot be ranked by the Hurwitz test: their margins come
         from their eigenvalues (the core), and are below every non-growing member's."""
         code, growing = (np.empty_like(x) for x in self._scratch)
-        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch, -1, 0,
-                          code, growing)
+        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch,
+                          self.settings.speed_kind == "wheel", -1, 0, code, growing)
         f = self._unc[growing]
         one = VehicleParams(**{name: np.asarray(getattr(vp, name))[..., r] if np.ndim(getattr(vp, name)) else
                                getattr(vp, name) for name in VehicleParams.__dataclass_fields__})
@@ -563,6 +592,7 @@ class Monitor:
     # ------------------------------------------------------------ text (built on first use)
     def _input_statuses(self, d, c, s: MonitorSettings) -> tuple[InputStatus, ...]:
         smp, have, counts = d["smp"][c], d["have"][c], d["counts"][c]
+        recent, arriving = d["recent"][c], d["arriving"][c]  # counter increments: last REJECT_WINDOW_S, last timeout
         out = []
         for i, name in enumerate(INPUTS):
             c = counts[i]
@@ -572,16 +602,45 @@ class Monitor:
             values = {"age_s": _fmt(age), "rate_hz": _fmt(rate, ".3g"), "accepted": str(accepted),
                       "rejected": str(total), "steps": str(int(c[1]))}
             values.update({f"rejected_{r}": str(x) for r, x in rejected.items()})
+            recent_rej = {r: int(x) for r, x in zip(REJECT_REASONS, recent[i][2:])}
+            values[f"rejected_last_{REJECT_WINDOW_S:g}s"] = str(sum(recent_rej.values()))
+            # samples that came in within the input timeout but were all refused: say so, not just "stale"
+            refused = [f"{int(x)} {r}" for r, x in zip(REJECT_REASONS, arriving[i][2:]) if x]
+            why = (f"stale: samples arriving but rejected ({', '.join(refused)} in the last "
+                   f"{s.input_timeout_s:g} s); ") if refused else ""
             if not have[i]:
-                out.append(InputStatus(name, DiagnosticLevel.STALE, "never received", values))
+                out.append(InputStatus(name, DiagnosticLevel.STALE,
+                                       f"{why}none accepted yet" if why else "never received", values))
             elif age > s.input_timeout_s:
-                out.append(InputStatus(name, DiagnosticLevel.STALE, f"stale: last accepted sample {age:.2f} s ago", values))
+                out.append(InputStatus(name, DiagnosticLevel.STALE,
+                                       f"{why or 'stale: '}last accepted sample {age:.2f} s ago", values))
             else:
-                bad = rejected["outlier"] + rejected["non_finite"] + rejected["out_of_range"]
-                level = DiagnosticLevel.WARN if total and bad > 0.05 * max(accepted, 1) else DiagnosticLevel.OK
+                # "many rejected" over the recent window, so an old burst does not warn for the node's lifetime
+                bad = recent_rej["outlier"] + recent_rej["non_finite"] + recent_rej["out_of_range"]
+                level = DiagnosticLevel.WARN if bad > 0.05 * max(int(recent[i][0]), 1) else DiagnosticLevel.OK
                 out.append(InputStatus(name, level, f"fresh, {rate:.1f} Hz" + (", many rejected" if level else ""),
                                        values))
         return tuple(out)
+
+    def _recent_counts(self, now: np.ndarray, counts: np.ndarray) -> dict[str, np.ndarray]:
+        """Per cycle, how much each counter grew over the last REJECT_WINDOW_S ("recent") and the last input
+        timeout ("arriving") of clock time: against the latest earlier cycle at or before that time, from a
+        ring of (time, counters) kept in cycle order -- so cycle by cycle (``step``) and a whole bag at once
+        (``run_offline``) give the same numbers. A clock going back starts the windows afresh there."""
+        ring = getattr(self, "_count_ring", None)
+        if ring is None:
+            ring = (np.full(1, -math.inf), np.zeros((1,) + counts.shape[1:], dtype=counts.dtype))
+        elif now.size and now[0] < ring[0][-1]:  # the clock went back: count from the counters as they were then
+            ring = (np.full(1, -math.inf), ring[1][-1:].copy())
+        all_t, all_c = np.concatenate([ring[0], now]), np.concatenate([ring[1], counts])
+        out = {}
+        for key, span in (("recent", REJECT_WINDOW_S), ("arriving", self.settings.input_timeout_s)):
+            j = np.searchsorted(all_t, now - span, side="right") - 1  # >= 0: the ring starts at -inf
+            out[key] = counts - all_c[j]
+        keep = max(REJECT_WINDOW_S, self.settings.input_timeout_s)
+        k = int(np.searchsorted(all_t, all_t[-1] - keep, side="right")) - 1
+        self._count_ring = (all_t[k:], all_c[k:])
+        return out
 
     def _common_values(self, inputs, d, c, snap) -> dict[str, str]:
         counts = d["counts"][c]

@@ -1,4 +1,4 @@
-"""``hop_monitor_node``: the rclpy shell around ``monitor.Monitor`` (design.md "The node").
+"""``hop_monitor_node``: the rclpy shell around ``monitor.Monitor`` (README "The node").
 
 Inputs (relative, remappable, sensor-data QoS, QoS overridable): ``speed``,
 ``grade``, ``payload``. Outputs: ``~/margin``, ``~/robust_margin``,
@@ -12,6 +12,7 @@ import gc
 import math
 import signal
 import sys
+import time
 from typing import Any, Callable, Sequence
 
 import rclpy
@@ -21,20 +22,22 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.clock import JumpThreshold
+from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from .errors import ConfigError
-from .monitor import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, STATUS_NAME, CycleResult, DiagnosticsThrottle, Monitor,
-                      MonitorSettings, diagnostic_statuses, grade_to_rad, payload_to_kg)
-from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, load_params_file, validate_params, \
-    validate_value
+from .monitor import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor,
+                      MonitorSettings, diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si, status_name)
+from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
+    read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
 from .stability import DiagnosticLevel
 from .truck import TruckDescription
 
@@ -44,6 +47,10 @@ OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Settings that may change while the node runs (the rest are read-only).
 LIVE = {p.name for p in ALL_PARAMS if not p.read_only}
+# use_sim_time with no /clock for this many wall seconds: a STALE status says so (checked every period)
+CLOCK_TIMEOUT_S = 3.0
+CLOCK_WATCHDOG_PERIOD_S = 0.5
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource subscribes
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -62,6 +69,44 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
+_SPECS = {p.name: p for p in ALL_PARAMS}
+
+
+def _as_declared_type(p: Parameter) -> Parameter:
+    """An integer for a float parameter (``-p x:=5000``, ``x: 5000`` in YAML) becomes a double, and a whole
+    double for an integer one an integer, so the parameter keeps its declared type (ros2 param get shows
+    a double); anything else is left for the validator, which names the parameter."""
+    spec = _SPECS.get(p.name)
+    if spec is None:
+        return p
+    if spec.kind is float and p.type_ == Parameter.Type.INTEGER:
+        return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+    if spec.kind is int and p.type_ == Parameter.Type.DOUBLE and math.isfinite(p.value) and p.value.is_integer():
+        return Parameter(p.name, Parameter.Type.INTEGER, int(p.value))
+    return p
+
+
+def _coerce_numbers(changes: list[Parameter]) -> list[Parameter]:
+    """Pre-set callback: the same conversion for parameters set while the node runs."""
+    return [_as_declared_type(p) for p in changes]
+
+
+_si = reading_to_si  # monitor.reading_to_si: NaN/inf stay non-finite, finite stays finite
+
+
+def _cli_param_names(args: Sequence[str]) -> set[str]:
+    """Names set with ``-p NAME:=VALUE`` / ``--param NAME:=VALUE`` inside ``--ros-args``."""
+    out, inside = set(), False
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in ("-p", "--param") and i + 1 < len(args) and ":=" in args[i + 1]:
+            out.add(args[i + 1].split(":=", 1)[0])
+    return out
+
+
 def _sensor_qos() -> dict[str, Any]:
     """Sensor-data QoS (best effort, keep last 5, volatile), overridable per topic, as a fresh object."""
     base = qos_profile_sensor_data
@@ -77,22 +122,50 @@ def _stamp_s(stamp) -> float:
 class HopMonitorNode(Node):
     """Subscribes to speed/grade/payload, publishes margin, verdict, modes, advisory, diagnostics."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
+    def __init__(self, *, global_args: Sequence[str] | None = None, **node_kwargs: Any) -> None:
+        """``global_args``: the process command line rclpy.init was given (default ``sys.argv``, as
+        rclpy.init's); its ``--params-file`` arguments and those of ``cli_args`` are the node's files."""
         super().__init__(NODE_NAME, **node_kwargs)
+        self.fqn = self.get_fully_qualified_name()
+        self._final_sent = False
+        # ---- the params files, checked against this node's name as rcl matches them (a file none of
+        # whose sections applies to this node is refused, not silently left out); rclpy has applied the
+        # same sections to self._parameter_overrides, and the node runs on those values
+        args = ([] if node_kwargs.get("use_global_arguments", True) is False else
+                list(sys.argv if global_args is None else global_args)) + list(node_kwargs.get("cli_args") or [])
+        files = ros_params_files(args)
+        from_files, any_node = resolve_params_files(files, self.fqn) if files else ({}, set())
+        self._params_files = files
+        self._coerce_overrides()
+        explicit = _cli_param_names(args) | {p.name for p in node_kwargs.get("parameter_overrides") or []}
+        src = " + ".join(files)
+        for spec in ALL_PARAMS:
+            given = self._parameter_overrides.get(spec.name)
+            if spec.name in from_files and spec.name not in explicit and (
+                    given is None or validate_value(spec.name, given.value) !=
+                    validate_value(spec.name, from_files[spec.name])):
+                raise ConfigError(f"{src}: {spec.name}: the node would run on {given and given.value!r}, not the "
+                                  f"validated {from_files[spec.name]!r} (params-file sections matched differently "
+                                  f"from rclpy)")
+            if files and spec.default is None and given is None:
+                raise ConfigError(f"{src}: missing required parameter '{spec.name}' ({spec.description}) for "
+                                  f"node {self.fqn}")
         defaults = load_params_file(default_config_path())
         for spec in ALL_PARAMS:
             try:
                 self.declare_parameter(spec.name, defaults[spec.name], _descriptor(spec))
             except ParameterException as exc:  # out of range or wrong type at start-up
                 raise ConfigError(f"parameter {spec.name}: {exc}") from None
-        # rclpy ignores overrides of undeclared names: refuse them, a typo must not pass silently
+        # rclpy ignores overrides of undeclared names: refuse them, a typo must not pass silently (rclpy's
+        # own parameters, and other nodes' in a section for every node ('/**:'), are not typos)
         declared = {s.name for s in ALL_PARAMS}
         unknown = sorted(n for n in self._parameter_overrides
-                         if n not in declared and n != "use_sim_time" and not n.startswith("qos_overrides."))
+                         if n not in declared and not is_ros_own(n) and n not in any_node)
         if unknown:
             raise ConfigError(f"unknown parameter(s) {', '.join(unknown)} (see hop_monitor_node --help)")
         params = validate_params({s.name: self.get_parameter(s.name).value for s in ALL_PARAMS},
                                  source="parameters")
+        self.add_pre_set_parameters_callback(_coerce_numbers)
         self.truck = TruckDescription.from_params(params, source="parameters")
         self.params = params
         self.monitor = Monitor(self.truck, MonitorSettings.from_params(params))
@@ -112,9 +185,9 @@ class HopMonitorNode(Node):
             self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **_sensor_qos())
         grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
         self.create_subscription(Float64, "grade", lambda m: self._feed_now(
-            "grade", grade_to_rad(m.data, grade_unit)), **_sensor_qos())
+            "grade", _si(grade_to_rad, m.data, grade_unit)), **_sensor_qos())
         self.create_subscription(Float64, "payload", lambda m: self._feed_now(
-            "payload", payload_to_kg(m.data, payload_unit)), **_sensor_qos())
+            "payload", _si(payload_to_kg, m.data, payload_unit)), **_sensor_qos())
 
         # ---- outputs
         self.pub_margin = self.create_publisher(Float64, "~/margin", OUTPUT_QOS)
@@ -132,11 +205,22 @@ class HopMonitorNode(Node):
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(seconds=-BACKWARD_JUMP_S), on_clock_change=True),
             post_callback=self._on_clock_jump)
+        # ---- on sim time with no /clock the cycle timer never fires: a wall-clock watchdog says so
+        self._clock_sub = None
+        self._clock_seen = time.monotonic()  # steady time of the last /clock (or of the start of the wait)
+        self._clock_missing_since: float | None = None  # steady time the warning went out, None: not missing
+        self._clock_watchdog = self.create_timer(CLOCK_WATCHDOG_PERIOD_S, self._check_clock,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
             f"{params['monitor.zeta_sm']:g}; inputs {self.resolve_topic_name('speed')}, "
             f"{self.resolve_topic_name('grade')}, {self.resolve_topic_name('payload')}; "
             f"{params['estimator.backend']} input filters")
+
+    def _coerce_overrides(self) -> None:
+        """Our parameters' start-up values (params files, -p, constructor overrides) in their declared type."""
+        for name, p in list(self._parameter_overrides.items()):
+            self._parameter_overrides[name] = _as_declared_type(p)
 
     # ------------------------------------------------------------ time and inputs
     def now_s(self) -> float:
@@ -199,20 +283,83 @@ class HopMonitorNode(Node):
     def _diagnostics(self, r: CycleResult) -> DiagnosticArray:
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [_status(*st) for st in diagnostic_statuses(r, self.truck.id, self._input_topics)]
+        msg.status = [_status(*st) for st in diagnostic_statuses(r, self.truck.id, self._input_topics, self.fqn)]
         return msg
 
-    def publish_final_stale(self, why: str = "node shutting down") -> None:
-        """Last word before exit: STALE on every status, NaN margin."""
+    def publish_final_stale(self, how: str = "(node destroyed)") -> None:
+        """Last word before exit, once: every status the node publishes (power hop and each input) again as
+        STALE, "monitor stopped <how>", numeric key-values cleared to "nan"; verdict STALE, NaN margins."""
+        if self._final_sent:
+            return
+        self._final_sent = True
         r = self.last_result
-        values = dict(r.values) if r else {}
-        values["margin"] = "nan"
+        if r is not None:
+            statuses = [(name, values) for name, _, _, _, values in
+                        diagnostic_statuses(r, self.truck.id, self._input_topics, self.fqn)]
+        else:  # stopped before the first cycle
+            statuses = [(status_name(self.fqn, "power hop"), {})] + [
+                (status_name(self.fqn, f"input {topic}"), {}) for topic in self._input_topics.values()]
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [_status(STATUS_NAME, DiagnosticLevel.STALE, f"STALE: {why}", self.truck.id, values)]
+        msg.status = [_status(name, DiagnosticLevel.STALE, f"STALE: monitor stopped {how}", self.truck.id,
+                              _cleared(values)) for name, values in statuses]
         self.pub_diag.publish(msg)
         self.pub_verdict.publish(String(data="STALE"))
-        self.pub_margin.publish(Float64(data=math.nan))
+        self._last_verdict = "STALE"
+        for pub in (self.pub_margin, self.pub_robust, self.pub_safe):
+            pub.publish(Float64(data=math.nan))
+        for pub in (self.pub_diag, self.pub_verdict):  # reliable: let subscribers have it before we go
+            pub.wait_for_all_acked(Duration(seconds=0.5))
+
+    def destroy_node(self) -> None:
+        """Destroying the node (shutdown, a test, a launch stop) publishes the final STALE statuses first."""
+        if not self._final_sent and getattr(self, "pub_diag", None) is not None:
+            try:
+                if self.context.ok():
+                    self.publish_final_stale()
+            except Exception as exc:  # noqa: BLE001 -- the context may be going down: still destroy
+                self.get_logger().debug(f"final STALE not published: {exc}")
+        super().destroy_node()
+
+    # ------------------------------------------------------------ no /clock on sim time
+    def _on_clock_msg(self, _msg: ClockMsg) -> None:
+        self._clock_seen = time.monotonic()
+        if self._clock_missing_since is not None:
+            self._clock_missing_since = None
+            self.get_logger().info("/clock received again")
+
+    def _check_clock(self) -> None:
+        """Steady-clock timer: with use_sim_time and no /clock for CLOCK_TIMEOUT_S wall seconds the cycle
+        timer (on the ROS clock) cannot fire; publish a STALE status saying so and warn, not fall silent."""
+        sim = self.get_parameter("use_sim_time").value is True
+        now = time.monotonic()
+        first, self._clock_checked = not getattr(self, "_clock_checked", False), True
+        if not sim:
+            if self._clock_sub is not None:
+                self.destroy_subscription(self._clock_sub)
+                self._clock_sub = None
+            self._clock_missing_since = None
+            return
+        if self._clock_sub is None:  # our own view of /clock: rclpy's TimeSource does not say when one came
+            self._clock_sub = self.create_subscription(ClockMsg, "/clock", self._on_clock_msg, CLOCK_QOS)
+            # on sim time from the start: waiting since the start; switched on later: from now
+            self._clock_seen = min(self._clock_seen, now) if first else now
+        quiet = now - self._clock_seen
+        if quiet < CLOCK_TIMEOUT_S:
+            return
+        text = f"no /clock received for {quiet:.0f} s (use_sim_time is true)"
+        if self._clock_missing_since is None:
+            self.get_logger().warning(f"{text}: no verdict cycles run until /clock arrives")
+            self._clock_missing_since = -math.inf
+        if now - self._clock_missing_since < max(self.monitor.settings.diagnostics_period_s, CLOCK_WATCHDOG_PERIOD_S):
+            return
+        self._clock_missing_since = now
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [_status(status_name(self.fqn, "power hop"), DiagnosticLevel.STALE, f"STALE: {text}",
+                              self.truck.id, {"margin": "nan", "use_sim_time": "true",
+                                              "seconds_without_clock": f"{quiet:.1f}"})]
+        self.pub_diag.publish(msg)
 
 
 def _modes_layout(n: int):
@@ -221,6 +368,17 @@ def _modes_layout(n: int):
         MultiArrayDimension(label="mode", size=n, stride=n * len(MODE_FIELDS)),
         MultiArrayDimension(label=",".join(MODE_FIELDS) + " (label: 0=bounce, 1=pitch)", size=len(MODE_FIELDS),
                             stride=len(MODE_FIELDS))], data_offset=0)
+
+
+def _cleared(values: dict[str, str]) -> dict[str, str]:
+    """Key-values of a status that is no longer current: every number becomes "nan" (text stays)."""
+    def numeric(v: str) -> bool:
+        try:
+            float(v)
+            return True
+        except (TypeError, ValueError):
+            return False
+    return {k: ("nan" if numeric(v) else v) for k, v in values.items()}
 
 
 def _status(name: str, level: DiagnosticLevel, message: str, hardware_id: str, values: dict[str, str]) -> DiagnosticStatus:
@@ -237,16 +395,30 @@ USAGE = """usage: hop_monitor_node [--ros-args [--params-file FILE] [-p NAME:=VA
 
 Power-hop monitor node (node name hop_monitor). Subscribes to speed (m/s), grade (%), payload (t);
 publishes ~/margin, ~/robust_margin, ~/verdict (latched), ~/modes, ~/max_safe_speed, /diagnostics.
-A params file must describe the whole truck (every truck.* field; monitor.* and input.* may be
-omitted); without one the reference 250-ton truck of config/reference_truck.yaml is monitored.
+The params files together must describe the whole truck (every truck.* field; monitor.* and
+input.* may be omitted); without one the reference 250-ton truck of config/reference_truck.yaml
+is monitored. Several --params-file are layered as rcl layers them: a later file's value replaces
+an earlier one for the same section; sections apply in the order their keys first appear.
+
+Which sections apply: the node's fully qualified name (/hop_monitor, /truck7/hop_monitor under
+-r __ns:=/truck7, /mon under -r __node:=mon) against each section key, as rcl/rclpy match
+them: '/' is prepended, '/*' stands for one name and '/**' for any namespace.
+  hop_monitor: or /hop_monitor:      the node in the root namespace only
+  /truck7/hop_monitor:               that fully qualified name (as `ros2 param dump` writes it)
+  truck7: hop_monitor: (nested)      the same, /truck7/hop_monitor
+  /**/hop_monitor:                   a node named hop_monitor in any namespace
+  /truck7/*:   /**/*:   /**:         any node in /truck7; any node anywhere
+Each file needs a section that applies to the node (else: refused, exit 2); unknown names are
+refused except in '/**:'-like sections meant for every node; rclpy's own parameters
+(use_sim_time, start_type_description_service, qos_overrides.*) are accepted, so a dump loads back.
 
 Parameters (NAME, range, live or read-only):
 """
 
 
 def params_files(args: Sequence[str]) -> list[str]:
-    """The --params-file arguments of a ROS command line."""
-    return [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
+    """The --params-file arguments of a ROS command line (inside --ros-args), in order."""
+    return ros_params_files(args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -257,10 +429,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                                             f"{'live' if not p.read_only else 'read-only':9s} {p.description}"
                                             for p in ALL_PARAMS) + "\n")
         return 0
-    # the same validation as the offline tools: missing truck fields, unknown keys, types, ranges
+    # readable, well-formed params files (one line if not); which sections apply, and their values, the
+    # node checks once it knows its fully qualified name (remaps: -r __ns:=..., -r __node:=...)
     try:
         for f in params_files(args):
-            load_params_file(f)
+            read_params_file(f)
     except ConfigError as exc:
         sys.stderr.write(f"hop_monitor_node: error: {exc}\n")
         return 2
@@ -278,12 +451,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     node = None
     try:
-        node = HopMonitorNode()
+        node = HopMonitorNode(global_args=args)
         gc.freeze()  # start-up objects live forever: keep them out of the collector's full passes
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin_until_signal(node, executor, lambda: bool(stopping))
-        node.publish_final_stale(f"node stopped by {stopping[0]}" if stopping else "context shut down")
+        node.publish_final_stale(f"(node stopped by {stopping[0]})" if stopping else "(context shut down)")
         executor.spin_once(timeout_sec=0.05)
         return 0
     except ConfigError as exc:

@@ -15,8 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .truck import GRAVITY_MPS2, VehicleParams
 
-__all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad",
-           "TRACTION_ASYMPTOTE", "MIN_SPEED_MPS"]
+__all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad", "ground_and_wheel_speed",
+           "SPEED_KINDS", "TRACTION_ASYMPTOTE", "MIN_SPEED_MPS"]
 
 TRACTION_ASYMPTOTE = 1.02  # Zoz-Brixius: mu_g(s) = 1.02 (1 - e^(-C s)) + rho
 MIN_SPEED_MPS = 0.1  # below this the slip model (omega -> 0) is not defined
@@ -85,6 +85,16 @@ def wheel_speed(V, r_r, s):
     return V / (r_r * (1.0 - s))
 
 
+def ground_and_wheel_speed(speed, r_r, s, wheel_based):
+    """(V, omega_r0) from a measured or prescribed speed (docs/model.md eq. 2.14, §7.12): a ground speed
+    (GPS, odometry) is V itself, omega_r0 = V / (r_r (1 - s)); a wheel-based speed V0 = omega_r0 r_r
+    (what a driven-wheel speed sensor reads, and the source study's table speed) gives
+    omega_r0 = V0 / r_r and the truck's ground speed V = omega_r0 r_r (1 - s)."""
+    if wheel_based:
+        return speed * (1.0 - s), speed / r_r
+    return speed, speed / (r_r * (1.0 - s))  # eq. 2.14 (wheel_speed; written out for numba)
+
+
 def grade_percent_to_rad(grade_percent: ArrayLike) -> NDArray[np.float64]:
     """Road grade G % to angle: beta = atan(G/100) (docs/model.md eq. 2.1, §7.1)."""
     return np.arctan(np.asarray(grade_percent, dtype=np.float64) / 100.0)
@@ -113,9 +123,19 @@ class OperatingPoint:
         return self.speed_mps.shape
 
 
+SPEED_KINDS = ("ground", "wheel")
+
+
 def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike,
-                    accel_mps2: ArrayLike = 0.0, *, power_includes_slip: bool = True) -> OperatingPoint:
-    """Static equilibrium, traction and feasibility (docs/model.md §2 and its a_x extension, eq. 2.19)."""
+                    accel_mps2: ArrayLike = 0.0, *, power_includes_slip: bool = True,
+                    speed_kind: str = "ground") -> OperatingPoint:
+    """Static equilibrium, traction and feasibility (docs/model.md §2 and its a_x extension, eq. 2.19).
+
+    ``speed_kind``: ``ground`` -- ``speed_mps`` is the truck's speed over the road; ``wheel`` -- it is
+    the wheel-based speed omega_r0 r_r, and the ground speed is that times (1 - s_r0) (§7.12). The
+    result's ``speed_mps`` is always the ground speed V that the dynamics use."""
+    if speed_kind not in SPEED_KINDS:
+        raise ValueError(f"speed_kind {speed_kind!r}: expected one of {', '.join(SPEED_KINDS)}")
     # The batch shape is that of the inputs and of every vehicle field together.
     shape = np.broadcast_shapes(*(np.shape(x) for x in (speed_mps, grade_rad, accel_mps2)),
                                 *(np.shape(getattr(vp, f.name)) for f in fields(vp)))
@@ -142,8 +162,9 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     traction_limit = ok_load & ~traction_ok(mu, mu_max, log_arg)
     ok = ok_load & ~traction_limit & ~invalid & ~slow
     s, lam = slip(np.where(ok, log_arg, 1.0), C)
-    omega = wheel_speed(V, r_r, s)
-    # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without); docs/model.md eqs. 2.17, 2.17b, §7.2
+    V, omega = ground_and_wheel_speed(V, r_r, s, speed_kind == "wheel")
+    # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without); docs/model.md eqs. 2.17, 2.17b, §7.2.
+    # With a wheel-based speed V0, r_r omega_r0 = V0: the power check is F_r0 V0, whatever the slip.
     power = F_r * (r_r * omega if power_includes_slip else V) / vp.efficiency
     over_drive = power > vp.power_max_w
     retard_max = np.asarray(vp.retarding_power_max_w, dtype=np.float64)
@@ -159,7 +180,7 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     nan = np.nan
     bc = lambda x: x if np.shape(x) == shape else np.broadcast_to(x, shape)  # noqa: E731
     return OperatingPoint(
-        speed_mps=V, grade_rad=beta, accel_mps2=ax,
+        speed_mps=bc(V), grade_rad=beta, accel_mps2=ax,
         force_rear_n=bc(F_r), load_front_n=bc(N_f), load_rear_n=bc(N_r),
         mu=bc(np.where(ok_load, mu, nan)), wheel_numeric=bc(np.where(ok_load, C, nan)),
         slip=bc(np.where(ok, s, nan)), traction_slope=bc(np.where(ok, lam, nan)),

@@ -13,11 +13,19 @@ A params file is the ROS 2 form::
           rate_hz: 20.0
 
 Nested keys become dotted names (``truck.mass_empty_kg``).
+
+Which sections apply to a node is decided as rcl/rclpy decide it (``section_applies``): the
+section key (nested keys above ``ros__parameters`` joined with ``/``) gets a leading ``/``, then
+``/*`` matches one name token and ``/**`` any number of namespace tokens, against the node's
+fully qualified name. So ``hop_monitor:`` means ``/hop_monitor`` only (root namespace); under
+a namespace use ``/truck7/hop_monitor:``, ``/**/hop_monitor:``, ``/truck7/*:`` or ``/**:``.
+Scalars are typed as rcl types them (``5e3`` is a double, ``yes`` a bool, quoted text a string).
 """
 
 from __future__ import annotations
 
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,12 +45,24 @@ __all__ = [
     "NODE_NAME",
     "default_config_path",
     "load_params_file",
+    "load_params_files",
+    "read_params_file",
+    "resolve_params_files",
+    "section_applies",
+    "is_ros_own",
+    "ros_params_files",
+    "ParamsSection",
+    "DEFAULT_NODE_FQN",
     "validate_value",
     "validate_params",
     "parse_override",
 ]
 
 NODE_NAME = "hop_monitor"
+DEFAULT_NODE_FQN = "/" + NODE_NAME  # the node's fully qualified name without remapping; the offline tools'
+# rclpy's own parameters: every rclpy node declares these, `ros2 param dump` writes them
+ROS_OWN_PARAMS = ("use_sim_time", "start_type_description_service")
+ROS_OWN_PREFIXES = ("qos_overrides.",)
 
 
 @dataclass(frozen=True)
@@ -78,7 +98,7 @@ def _f(name: str, desc: str, unit: str, lo: float, hi: float, *, lo_open: bool =
     return ParamSpec(name, float, desc, unit, lo, hi, lo_open, default, read_only)
 
 
-# Truck description (model.md §1, §5). Required: no defaults here, the values
+# Truck description (docs/model.md §1, §5). Required: no defaults here, the values
 # live in config/reference_truck.yaml. Ranges are physical plausibility bounds,
 # wide enough for any haul truck, not the reference-study grid.
 TRUCK_PARAMS: tuple[ParamSpec, ...] = (
@@ -114,7 +134,8 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
     _f("monitor.zeta_sm", "stability margin zeta_SM on the damping ratio", "", 0.0, 0.5,
        default=0.05, read_only=False),
     ParamSpec("monitor.full_pitch_equation", bool,
-              "add the optional full pitch-equation terms (model.md §3)", default=False),
+              "add the full pitch-equation terms, every moment arm varying (docs/model.md eq. 3.8, §7.6)",
+              default=True),
     ParamSpec("monitor.power_check_includes_slip", bool,
               "power check uses P = F r omega (with slip); false uses P = F V", default=True),
     ParamSpec("monitor.use_acceleration", bool,
@@ -151,6 +172,9 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
               default="percent", choices=("percent", "degrees", "radians")),
     ParamSpec("input.payload_unit", str, "unit of the std_msgs/Float64 on 'payload'", default="tonnes",
               choices=("tonnes", "kg")),
+    ParamSpec("input.speed_kind", str, "what 'speed' measures: ground (GPS, odometry: the truck's speed over "
+              "the road) or wheel (a driven-wheel speed omega r, which exceeds the ground speed by the slip)",
+              default="ground", choices=("ground", "wheel")),
 )
 
 # How the inputs are estimated. The node runs filterpy (the design's Kalman filters); the offline
@@ -239,11 +263,132 @@ def validate_params(flat: Mapping[str, Any], *, source: str = "") -> dict[str, A
     return out
 
 
-def load_params_file(path: str | Path, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Read a ROS 2 params YAML for node ``hop_monitor`` and validate it.
+def is_ros_own(name: str) -> bool:
+    """A parameter rclpy declares on every node (``use_sim_time``, ``qos_overrides.*``, ...), not ours."""
+    return name in ROS_OWN_PARAMS or name.startswith(ROS_OWN_PREFIXES)
 
-    ``overrides`` (dotted names) are applied on top before validation.
-    """
+
+# ---------------------------------------------------------------- rcl scalar typing
+# rcl_yaml_param_parser types a plain scalar by trying bool words, then strtol (base 0), then
+# strtod; anything else, and any quoted scalar, is a string. PyYAML's YAML 1.1 rules differ
+# ("5e3" is a string there, "1_000" an int), so the files are read with these rules instead.
+_RCL_TRUE = {"Y", "y", "yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"}
+_RCL_FALSE = {"N", "n", "no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF"}
+_RCL_SPECIAL = {".nan": math.nan, ".NaN": math.nan, ".NAN": math.nan}
+_RCL_SPECIAL.update({f"{sign}.{inf}": (-math.inf if sign == "-" else math.inf)
+                     for sign in ("", "+", "-") for inf in ("inf", "Inf", "INF")})
+_RCL_INT = re.compile(r"[+-]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)")
+_RCL_FLOAT = re.compile(r"[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf(inity)?|nan)", re.IGNORECASE)
+_RCL_HEX_FLOAT = re.compile(r"[+-]?0[xX]([0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)([pP][+-]?\d+)?")
+
+
+def rcl_scalar(text: str) -> Any:
+    """A plain (unquoted) YAML scalar typed as rcl types it: bool, int64, double or string."""
+    if text in _RCL_TRUE:
+        return True
+    if text in _RCL_FALSE:
+        return False
+    if _RCL_INT.fullmatch(text):
+        value = int(text, 0) if not re.fullmatch(r"[+-]?0[0-7]+", text) else int(text, 8)
+        if -2 ** 63 <= value < 2 ** 63:
+            return value
+    if text in _RCL_SPECIAL:
+        return _RCL_SPECIAL[text]
+    if _RCL_FLOAT.fullmatch(text):
+        return float(text)
+    if _RCL_HEX_FLOAT.fullmatch(text):
+        return float.fromhex(text)
+    return text
+
+
+class _RclLoader(yaml.SafeLoader):
+    """Safe YAML with rcl's scalar typing; mapping keys stay strings, as rcl reads them."""
+
+    def construct_mapping(self, node, deep=False):
+        out = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise yaml.constructor.ConstructorError(None, None, "a key must be a plain name",
+                                                        key_node.start_mark)
+            out[key_node.value] = self.construct_object(value_node, deep=deep)
+        return out
+
+
+_RclLoader.yaml_implicit_resolvers = {}  # every untagged scalar is a string node: typed below
+
+
+def _rcl_str(loader: _RclLoader, node: yaml.ScalarNode) -> Any:
+    text = loader.construct_scalar(node)
+    return text if node.style in ("'", '"', "|", ">") else rcl_scalar(text)
+
+
+_RclLoader.add_constructor("tag:yaml.org,2002:str", _rcl_str)
+_RclLoader.add_constructor("tag:yaml.org,2002:map", lambda loader, node: loader.construct_mapping(node, deep=True))
+
+
+# ---------------------------------------------------------------- which sections apply to a node
+_TOKEN = "[A-Za-z0-9_]+"
+
+
+def _section_regex(key: str) -> re.Pattern:
+    # rclpy (node.cpp) and rclcpp (parameter_map.cpp) alike: a leading '/' if missing, then
+    # find_and_replace("/*", "(/\\w+)") -- so "/**" becomes "(/\\w+)*" -- and regex_match the fqn
+    name = key if key.startswith("/") else "/" + key
+    parts = [re.escape(p).replace(r"\*", "*") for p in name.split("/*")]
+    return re.compile(f"(/{_TOKEN})".join(parts))
+
+
+def section_applies(key: str, fqn: str) -> bool:
+    """Does the params-file section ``key`` apply to the node named ``fqn`` (e.g. /truck7/hop_monitor)?"""
+    try:
+        return _section_regex(key).fullmatch(fqn) is not None
+    except re.error:
+        return False
+
+
+def _valid_section_key(key: str) -> bool:
+    """rcl_yaml_param_parser's check of a section key: '/**', or NAMESPACE/NAME where the namespace
+    is '/**' or a valid namespace and the name is '*' or a valid node name."""
+    if key == "/**":
+        return True
+    ns, _, name = key.rpartition("/")
+    if name != "*" and not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        return False
+    if not ns and "/" not in key:
+        return True
+    ns = ns if ns.startswith("/") else "/" + ns
+    return ns == "/" or ns == "/**" or re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", ns) is not None
+
+
+def _wildcard_name(key: str) -> bool:
+    """A section for any node name ('/**', '/ns/*'): it may hold other nodes' parameters."""
+    return key == "/**" or key.endswith("/*") or key == "*"
+
+
+@dataclass(frozen=True)
+class ParamsSection:
+    """One ``NODE: ros__parameters:`` section of a params file."""
+
+    key: str  # the node name as rcl builds it (nested keys above ros__parameters joined with '/')
+    params: dict[str, Any]  # flat dotted names -> values, typed as rcl types them
+
+    def applies_to(self, fqn: str) -> bool:
+        return section_applies(self.key, fqn)
+
+    @property
+    def any_node(self) -> bool:
+        return _wildcard_name(self.key)
+
+
+def _join_ns(path: list[str]) -> str:
+    out = ""
+    for part in path:  # rcl add_name_to_ns: '/' between the names unless one is already there
+        out = part if not out else out + ("" if out.endswith("/") else "/") + part
+    return out
+
+
+def read_params_file(path: str | Path) -> list[ParamsSection]:
+    """Every section of a ROS 2 params YAML, in file order (structure checked, values not)."""
     path = Path(path)
     src = str(path)
     try:
@@ -251,23 +396,112 @@ def load_params_file(path: str | Path, overrides: Mapping[str, Any] | None = Non
     except OSError as exc:
         raise ConfigError(f"{src}: cannot read params file: {exc.strerror or exc}") from None
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_RclLoader)  # noqa: S506 -- a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{src}: not valid YAML{at}: {getattr(exc, 'problem', None) or exc}") from None
     if not isinstance(doc, Mapping):
         raise ConfigError(f"{src}: expected a mapping 'hop_monitor: ros__parameters: ...', got {type(doc).__name__}")
-    node_key = next((k for k in (NODE_NAME, f"/{NODE_NAME}", "/**") if k in doc), None)
-    if node_key is None:
-        raise ConfigError(f"{src}: no '{NODE_NAME}:' section (found: {', '.join(map(str, doc)) or 'nothing'})")
-    section = doc[node_key]
-    if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
-        raise ConfigError(f"{src}: '{node_key}:' must contain a 'ros__parameters:' mapping")
-    flat = _flatten(section["ros__parameters"])
-    flat.pop("use_sim_time", None)  # a standard ROS parameter, not ours
-    flat.update(overrides or {})
-    return validate_params(flat, source=src)
+    sections: list[ParamsSection] = []
+
+    def walk(tree: Mapping[str, Any], path_: list[str], top: str) -> None:
+        for key, value in tree.items():
+            if key == "ros__parameters":
+                name = _join_ns(path_)
+                if not name:
+                    raise ConfigError(f"{src}: 'ros__parameters:' needs a node name above it")
+                if not isinstance(value, Mapping):
+                    raise ConfigError(f"{src}: '{name}:' must contain a 'ros__parameters:' mapping")
+                if not _valid_section_key(name):
+                    raise ConfigError(f"{src}: section '{name}:' is not a node name ROS 2 accepts (a name, "
+                                      "NAMESPACE/NAME, '/**', '/**/NAME', NAMESPACE/* or '/**/*')")
+                sections.append(ParamsSection(name, _flatten(value)))
+            elif isinstance(value, Mapping):
+                walk(value, path_ + [key], top)
+            else:
+                raise ConfigError(f"{src}: '{top}:' must contain a 'ros__parameters:' mapping")
+
+    for key, value in doc.items():
+        before = len(sections)
+        if isinstance(value, Mapping):
+            walk(value, [key], key)
+        if len(sections) == before:
+            raise ConfigError(f"{src}: '{key}:' must contain a 'ros__parameters:' mapping")
+    return sections
+
+
+def _applicable(path: str | Path, fqn: str) -> list[ParamsSection]:
+    src = str(path)
+    sections = read_params_file(path)
+    mine = [s for s in sections if s.applies_to(fqn)]
+    if not mine:
+        found = ", ".join(f"'{s.key}:' ({'/' if not s.key.startswith('/') else ''}{s.key} only)"
+                          if "*" not in s.key else f"'{s.key}:'" for s in sections)
+        base = fqn.rsplit("/", 1)[-1]
+        raise ConfigError(f"{src}: no '{NODE_NAME}:' section applies to node {fqn} (found {found}); "
+                          f"use '{fqn}:', '/**/{base}:' or '/**:'")
+    for s in mine:
+        for name, value in s.params.items():
+            if is_ros_own(name) or (s.any_node and name not in _BY_NAME):
+                continue  # rclpy's own, or another node's parameter in a section for every node
+            validate_value(name, value, source=src)
+    return mine
+
+
+def resolve_params_files(paths: list[str | Path] | tuple, fqn: str = DEFAULT_NODE_FQN) -> tuple[dict[str, Any], set[str]]:
+    """The parameters that ``--params-file`` files give the node ``fqn``, as rcl merges them.
+
+    rcl parses every file into one table of sections keyed by the section name, in the order the
+    names first appear (a later file's value for the same section and name replaces the earlier
+    one in place); rclpy then applies the sections that match the node in that order. Every file
+    must have a section that applies, and those sections' values are validated (rclpy's own
+    parameters aside). Returns (values, names only wildcard sections gave: other nodes' allowed)."""
+    table: dict[str, dict[str, Any]] = {}
+    for path in paths:
+        for s in _applicable(path, fqn):
+            table.setdefault(s.key, {}).update(s.params)
+    values: dict[str, Any] = {}
+    named: set[str] = set()
+    for key, params in table.items():
+        values.update(params)
+        if not _wildcard_name(key):
+            named.update(params)
+    return values, {n for n in values if n not in named}
+
+
+def load_params_files(paths: list[str | Path] | tuple, overrides: Mapping[str, Any] | None = None, *,
+                      node: str = DEFAULT_NODE_FQN) -> dict[str, Any]:
+    """Layered params files (later wins, as rcl merges them) for node ``node``, validated and complete:
+    together they must describe the whole truck. ``overrides`` (dotted names) go on top."""
+    values, _ = resolve_params_files(paths, node)
+    ours = {k: v for k, v in values.items() if k in _BY_NAME}
+    ours.update(overrides or {})
+    return validate_params(ours, source=" + ".join(str(p) for p in paths))
+
+
+def load_params_file(path: str | Path, overrides: Mapping[str, Any] | None = None, *,
+                     node: str = DEFAULT_NODE_FQN) -> dict[str, Any]:
+    """Read a ROS 2 params YAML for the node ``node`` (default ``/hop_monitor``) and validate it.
+
+    ``overrides`` (dotted names) are applied on top before validation.
+    """
+    return load_params_files([path], overrides, node=node)
+
+
+def ros_params_files(args: list[str] | tuple | None) -> list[str]:
+    """The ``--params-file`` arguments of a command line, in order (inside ``--ros-args`` only)."""
+    out: list[str] = []
+    inside = False
+    args = list(args or ())
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a == "--params-file" and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
 
 
 def parse_override(text: str) -> tuple[str, Any]:

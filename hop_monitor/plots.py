@@ -8,77 +8,130 @@ from typing import Any, Mapping
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 __all__ = ["sweep_histograms", "root_locus", "replay_report"]
 
 _LABELS = {"grade_percent": "grade (%)", "speed_kmh": "speed (km/h)", "rolling_resistance": "rolling resistance",
-           "h_m": "CG height h (m)", "a_m": "front axle-CG a (m)", "iyy_kg_m2": "I_yy (kg m²)",
+           "h_m": "CG height h (m)", "a_m": "front axle-CG a (m)", "iyy_kg_m2": "I_yy (t m²)",
            "tyre_stiffness_front_n_per_m": "k_tf (kN/m)", "tyre_stiffness_rear_n_per_m": "k_tr (kN/m)",
            "tyre_damping_front_n_s_per_m": "c_tf (kN s/m)", "tyre_damping_rear_n_s_per_m": "c_tr (kN s/m)"}
-_SCALE = {"tyre_stiffness_front_n_per_m": 1e-3, "tyre_stiffness_rear_n_per_m": 1e-3,
+_SCALE = {"iyy_kg_m2": 1e-3, "tyre_stiffness_front_n_per_m": 1e-3, "tyre_stiffness_rear_n_per_m": 1e-3,
           "tyre_damping_front_n_s_per_m": 1e-3, "tyre_damping_rear_n_s_per_m": 1e-3}
 
 
+# one colour and marker per loading scenario (the same colours as the histograms' bars)
+_SCENARIO_STYLE = (("tab:blue", "o"), ("tab:orange", "^"), ("tab:green", "s"), ("tab:purple", "D"))
+_ZOOM_LINTHRESH = 0.01  # 1/s: the zoom panel is linear within ±this, logarithmic beyond
+
+
+def _plain_tick(v: float, _pos=None) -> str:
+    """A tick label as a plain engineering number: 3 significant digits, thousands separators
+    (2,250 not 2.25e+03), never an exponent; a typographic minus as matplotlib's own ticks use."""
+    v = float(v)
+    if v == 0:
+        return "0"
+    text = f"{v:,.0f}" if abs(v) >= 1000 else f"{v:.3g}" if abs(v) >= 1e-4 else f"{v:.7f}".rstrip("0")
+    return text.replace("-", "−")
+
+
 def sweep_histograms(scenarios: Mapping[str, Mapping[str, Any]], axes_values: Mapping[str, Mapping[str, np.ndarray]],
-                     cls: int, title: str, path: str | Path) -> None:
-    """One panel per parameter: share of the class's cases at each parameter value (sums to 1)."""
+                     cls: int, title: str, path: str | Path) -> Figure:
+    """One panel per parameter: share of the class's cases at each parameter value (sums to 1).
+    Tick labels in the panel's unit as plain numbers (kN/m: 2,250; t m²: 1,125). Returns the Figure."""
     names = list(next(iter(axes_values.values())).keys())
-    fig, axs = plt.subplots(2, 5, figsize=(18, 7), constrained_layout=True)
+    fig = Figure(figsize=(18, 7.5), layout="constrained")
+    axs = fig.subplots(2, 5)
     width = 0.8 / max(len(scenarios), 1)
     for k, name in enumerate(names):
         ax = axs.flat[k]
-        for j, (sc_name, sc) in enumerate(scenarios.items()):
+        for j, ((colour, _), (sc_name, sc)) in enumerate(zip(_SCENARIO_STYLE, scenarios.items())):
             h = np.asarray(sc["hist"][name][cls], dtype=float)
             share = h / h.sum() if h.sum() > 0 else h
             x = np.arange(len(share)) + (j - (len(scenarios) - 1) / 2) * width
-            ax.bar(x, share, width=width, label=f"{sc_name} ({int(h.sum()):,})")
+            ax.bar(x, share, width=width, color=colour, label=f"{sc_name} ({int(h.sum()):,})")
         vals = axes_values[next(iter(axes_values))][name] * _SCALE.get(name, 1.0)
         ax.set_xticks(np.arange(len(vals)))
         step = max(1, len(vals) // 6)
-        ax.set_xticklabels([f"{v:.3g}" if i % step == 0 else "" for i, v in enumerate(vals)], fontsize=8)
-        ax.set_xlabel(_LABELS.get(name, name))
+        ax.set_xticklabels([_plain_tick(v) if i % step == 0 else "" for i, v in enumerate(vals)], fontsize=9)
+        ax.set_xlabel(_LABELS.get(name, name), fontsize=10)
         ax.set_ylim(0, 1)
+        ax.grid(axis="y", alpha=0.3)
         if k % 5 == 0:
             ax.set_ylabel("share of cases")
         if k == 0:
-            ax.legend(fontsize=8)
-    fig.suptitle(title)
+            ax.legend(fontsize=9)
+    fig.suptitle(title, fontsize=13)
     fig.savefig(path, dpi=90)
-    plt.close(fig)
+    return fig
 
 
-def root_locus(scenarios: Mapping[str, Mapping[str, Any]], zeta_sm: float, path: str | Path) -> None:
-    """Least-damped eigenvalue of each sampled case (and of every unstable case), with zeta lines."""
-    fig, ax = plt.subplots(figsize=(10, 7), constrained_layout=True)
-    colours = {0: "tab:green", 1: "tab:orange", 2: "tab:red"}
-    names = {0: "stable", 1: "potentially unstable", 2: "unstable"}
-    wmax = 1.0
-    for marker, (sc_name, sc) in zip(("o", "^", "s", "D"), scenarios.items()):
-        for source, alpha, size in (("sample", 0.25, 4), ("unstable", 0.8, 10)):
+def root_locus(scenarios: Mapping[str, Mapping[str, Any]], zeta_sm: float, path: str | Path) -> Figure:
+    """Least-damped eigenvalue of each sampled case (and of every unstable case), with zeta lines.
+
+    Left: the whole plane; right: the band around σ = 0 on a symmetric-log σ axis (linear within
+    ±0.01 1/s), where the unstable cases (σ > 0, growth rates of 1e-6 to ~0.1 1/s) and the warning
+    wedge (0 < ζ < ζ_SM) spread out. Colour and marker tell the scenario; the shading tells the class.
+    Saves to ``path``; returns the Figure."""
+    fig = Figure(figsize=(15, 7.5), layout="constrained")
+    ax, zoom = fig.subplots(1, 2, sharey=True, gridspec_kw={"width_ratios": [1.5, 1]})
+    wmax, smax = 1.0, 0.0
+    for (colour, marker), (sc_name, sc) in zip(_SCENARIO_STYLE, scenarios.items()):
+        for source in ("sample", "unstable"):
             d = sc[source]
             if len(d["class"]) == 0:
                 continue
             s = _least_damped(d["eig"])
-            for c in (0, 1, 2):
-                sel = (d["class"] == c) & np.isfinite(s)
-                if source == "unstable" and c != 2 or not sel.any():
-                    continue
-                ax.scatter(s[sel].real, s[sel].imag / (2 * np.pi), s=size, alpha=alpha, marker=marker,
-                           color=colours[c], label=f"{sc_name}: {names[c]}" + (" (all)" if source == "unstable" else
-                                                                              " (sample)"))
-                wmax = max(wmax, float(np.nanmax(s[sel].imag)))
-    w = np.linspace(0, wmax * 1.05, 50)
-    for z, style in ((zeta_sm, "--"), (zeta_sm / 2, ":")):
-        ax.plot(-z / np.sqrt(1 - z * z) * w, w / (2 * np.pi), "k" + style, lw=1, label=f"ζ = {z:g}")
-    ax.axvline(0, color="k", lw=0.8)
+            sel = np.isin(d["class"], (0, 1, 2) if source == "sample" else (2,)) & np.isfinite(s)
+            if not sel.any():
+                continue
+            x, f = s[sel].real, s[sel].imag / (2 * np.pi)
+            for a in (ax, zoom):
+                if source == "sample":
+                    a.scatter(x, f, s=4, alpha=0.22, marker=marker, color=colour, lw=0, rasterized=True,
+                              label=f"{sc_name}: sampled cases ({int(sel.sum()):,})", gid=f"{sc_name}/sample")
+                else:
+                    a.scatter(x, f, s=22, alpha=0.9, marker=marker, color=colour, edgecolors="k", linewidths=0.4,
+                              label=f"{sc_name}: every unstable case ({int(sel.sum()):,})", gid=f"{sc_name}/unstable")
+            wmax = max(wmax, float(np.nanmax(s[sel].imag)))
+            smax = max(smax, float(np.nanmax(x)))
+    fmax = wmax * 1.05 / (2 * np.pi)
+    f = np.linspace(0, fmax, 200)
+    xmin = min(ax.get_xlim()[0], -1.0)
+    xmax = max(smax * 1.6, 2 * _ZOOM_LINTHRESH)
+    for a in (ax, zoom):
+        edge = -zeta_sm / np.sqrt(1 - zeta_sm ** 2) * 2 * np.pi * f
+        a.fill_betweenx(f, edge, 0, color="gold", alpha=0.15, lw=0, label=f"0 < ζ < ζ_SM: potentially unstable")
+        a.axvspan(0, xmax * 10, color="tab:red", alpha=0.1, lw=0, label="σ > 0: unstable")
+        for z, style in ((zeta_sm, "--"), (zeta_sm / 2, ":")):
+            a.plot(-z / np.sqrt(1 - z * z) * 2 * np.pi * f, f, "k" + style, lw=1,
+                   label=f"ζ = {z:g}" + (" (ζ_SM)" if z == zeta_sm else ""))
+        a.axvline(0, color="k", lw=0.8)
+        a.grid(alpha=0.3)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(0, fmax)
+    zlo = -1.0
+    zoom.set_xscale("symlog", linthresh=_ZOOM_LINTHRESH, linscale=1.0)
+    zoom.set_xlim(zlo, xmax)
+    zoom.xaxis.set_major_formatter(FuncFormatter(_plain_tick))
+    ax.add_patch(Rectangle((zlo, 0), xmax - zlo, fmax, fill=False, ec="0.3", lw=1, ls="-.", gid="zoom_box"))
+    ax.text(zlo, fmax * 0.015, f"right panel: σ > {_plain_tick(zlo)} → ", ha="right", va="bottom", fontsize=9, color="0.3")
     ax.set_xlabel("growth rate σ (1/s)")
+    zoom.set_xlabel(f"growth rate σ (1/s), symmetric log (linear within ±{_ZOOM_LINTHRESH:g})")
     ax.set_ylabel("frequency ω/2π (Hz)")
-    ax.set_title("Root locus of the least-damped mode (5-state eigenvalues, upper half plane)")
-    ax.legend(fontsize=8, markerscale=2)
+    ax.set_title("all cases")
+    zoom.set_title("near σ = 0: the warning wedge and the unstable cases")
+    handles, labels = ax.get_legend_handles_labels()
+    legend = ax.legend(handles, labels, loc="upper left", fontsize=9, markerscale=2, framealpha=0.9)
+    for h in legend.legend_handles:  # the sampled points are faint on purpose; their key is not
+        if h is not None and hasattr(h, "set_alpha") and not isinstance(h, Rectangle):
+            h.set_alpha(1.0)
+    fig.suptitle("Root locus of the least-damped mode (5-state eigenvalues, upper half plane)", fontsize=13)
     fig.savefig(path, dpi=90)
-    plt.close(fig)
+    return fig
 
 
 def _least_damped(eig: np.ndarray) -> np.ndarray:
@@ -90,14 +143,25 @@ def _least_damped(eig: np.ndarray) -> np.ndarray:
     return np.take_along_axis(upper, k[:, None], axis=-1)[:, 0]
 
 
+_VERDICT_SHADE = {"POTENTIALLY_UNSTABLE": ("tab:orange", 0.18, "potentially unstable"),
+                  "UNSTABLE": ("tab:red", 0.3, "unstable"), "STALE": ("tab:gray", 0.25, "stale input"),
+                  "INFEASIBLE": ("tab:blue", 0.08, "infeasible (standstill)")}
+
+
 def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: np.ndarray, zeta_sm: float,
-                  title: str, path: str | Path) -> None:
-    """Margin and robust margin over speed, grade and payload; warning and unstable spans shaded."""
-    fig, axs = plt.subplots(4, 1, figsize=(13, 10), sharex=True, constrained_layout=True,
-                            gridspec_kw={"height_ratios": [2.2, 1, 1, 1]})
-    shade = {"POTENTIALLY_UNSTABLE": ("tab:orange", 0.18), "UNSTABLE": ("tab:red", 0.3),
-             "STALE": ("tab:gray", 0.25), "INFEASIBLE": ("tab:blue", 0.08)}
-    for name, (colour, alpha) in shade.items():
+                  title: str, path: str | Path, hysteresis: float | None = None) -> Figure:
+    """Margin and robust margin over speed, grade and payload; warning and unstable spans shaded.
+
+    The three decision lines are labelled at the right edge of the margin panel: 0 (the warning
+    band starts), +``hysteresis`` (a warning clears above it; default: the monitor's
+    ``monitor.hysteresis`` default) and -``zeta_sm`` (unstable below: zeta_min < 0). The legend sits
+    above the panels, clear of the data and of those lines. Saves to ``path``; returns the Figure."""
+    if hysteresis is None:
+        from .monitor import MonitorSettings
+        hysteresis = MonitorSettings.hysteresis
+    fig = Figure(figsize=(13, 10.5), layout="constrained")
+    axs = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": [2.4, 1, 1, 1]})
+    for name, (colour, alpha, label) in _VERDICT_SHADE.items():
         on = verdicts == name
         if not on.any():
             continue
@@ -105,19 +169,31 @@ def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: n
         for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
             for ax in axs:
                 ax.axvspan(t_s[a], t_s[min(b, len(t_s) - 1)], color=colour, alpha=alpha, lw=0,
-                           label=name if (k == 0 and ax is axs[0]) else None)
+                           label=label if (k == 0 and ax is axs[0]) else None)
     ax = axs[0]
-    ax.plot(t_s, series["margin"], color="k", lw=1.2, label="margin ζ_min − ζ_SM")
-    ax.plot(t_s, series["robust_margin"], color="tab:purple", lw=0.9, alpha=0.8, label="robust margin")
-    ax.axhline(0, color="tab:orange", lw=1, ls="--")
-    ax.axhline(-zeta_sm, color="tab:red", lw=1, ls="--")
+    ax.plot(t_s, series["margin"], color="k", lw=1.3, label="margin ζ_min − ζ_SM")
+    ax.plot(t_s, series["robust_margin"], color="tab:purple", lw=1.0, alpha=0.85, label="robust margin")
+    lines = ((0.0, "tab:orange", "--", "0: warning below", "top"),
+             (hysteresis, "tab:green", ":", f"+{hysteresis:g}: warning clears", "bottom"),
+             (-zeta_sm, "tab:red", "--", f"−{zeta_sm:g} (−ζ_SM): unstable below", "center"))
+    for y, colour, style, text, va in lines:
+        ax.axhline(y, color=colour, lw=1.2, ls=style, gid="threshold")
+        ax.text(1.005, y, text, transform=ax.get_yaxis_transform(), color=colour, fontsize=10, va=va,
+                ha="left", gid="threshold_label")
+    lo, hi = ax.get_ylim()
+    pad = 0.08 * (hi - lo)
+    ax.set_ylim(min(lo, -zeta_sm - pad), max(hi, hysteresis + pad))
     ax.set_ylabel("margin")
-    ax.legend(loc="lower left", fontsize=8, ncol=4)
+    ax.grid(axis="y", alpha=0.3)
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=len(labels), fontsize=11,
+              frameon=False, borderaxespad=0.0, handlelength=2.5)
     for ax, key, label in ((axs[1], "speed_kmh", "speed (km/h)"), (axs[2], "grade_percent", "grade (%)"),
                            (axs[3], "payload_t", "payload (t)")):
         ax.plot(t_s, series[key], color="tab:blue", lw=1)
         ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
     axs[-1].set_xlabel("time (s)")
-    fig.suptitle(title)
+    fig.suptitle(title, fontsize=13)
     fig.savefig(path, dpi=85)
-    plt.close(fig)
+    return fig

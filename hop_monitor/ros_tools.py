@@ -113,6 +113,7 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
 class _Recorder:
     def __init__(self, node, writer: Writer, topics: dict[str, str]) -> None:
         self.count = 0
+        self.counts = dict.fromkeys(topics, 0)  # per topic
         self.conns = {}
         for topic, msgtype in topics.items():
             latched = topic == "/hop_monitor/verdict"
@@ -128,7 +129,32 @@ class _Recorder:
         def cb(raw: bytes) -> None:
             writer.write(conn, node.get_clock().now().nanoseconds, bytes(raw))
             self.count += 1
+            self.counts[topic] += 1
         return cb
+
+    def stats(self, t0: float, stop: list[str]) -> dict:
+        return {"messages": self.count, "topics": dict(self.counts), "seconds": time.monotonic() - t0,
+                "stopped_by": stop[0] if stop else None}
+
+
+class _StopOnSignals:
+    """While active, SIGINT (Ctrl-C) and SIGTERM ask a recording to stop, as with ``ros2 bag record``, instead
+    of killing it mid-write: the handler only appends the signal's name to the list ``with`` yields; the
+    recording loop ends and the bag is closed normally. The previous handlers are restored on exit (after
+    the bag is closed: a second Ctrl-C does not cut the close short). Outside the main thread: a no-op."""
+
+    def __enter__(self) -> list[str]:
+        import threading
+        self.stop: list[str] = []
+        self.old = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self.old[s] = signal.signal(s, lambda signum, _frame: self.stop.append(signal.Signals(signum).name))
+        return self.stop
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self.old.items():
+            signal.signal(s, h)
 
 
 DEFAULT_RECORD = {"/speed": "std_msgs/msg/Float64", "/grade": "std_msgs/msg/Float64", "/payload": "std_msgs/msg/Float64",
@@ -136,69 +162,95 @@ DEFAULT_RECORD = {"/speed": "std_msgs/msg/Float64", "/grade": "std_msgs/msg/Floa
 
 
 def record(out: str | Path, *, duration_s: float, topics: dict[str, str] | None = None, storage: str = "mcap",
-           use_sim_time: bool = False, overwrite: bool = False, compress: bool = False) -> int:
-    """Record topics (raw CDR) for ``duration_s`` of wall time into a rosbag2 bag."""
+           use_sim_time: bool = False, overwrite: bool = False, compress: bool = False,
+           stats: dict | None = None) -> int:
+    """Record topics (raw CDR) for ``duration_s`` of wall time into a rosbag2 bag; returns the message count.
+
+    SIGINT (Ctrl-C) or SIGTERM ends the recording early, as with ``ros2 bag record``: the bag is closed
+    normally (metadata.yaml, MCAP footer/index) with everything received until then. ``stats``, if given,
+    is filled with messages, per-topic counts, seconds and ``stopped_by`` (the signal's name or None)."""
+    from rclpy.signals import SignalHandlerOptions
+
+    from .bags import WRITTEN_BY
+
     ensure_local_discovery()
     out = Path(out)
     _prepare_out(out, overwrite)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("hop_monitor_recorder", context=ctx,
-                             parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=use_sim_time)])
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        with open_writer(out, storage, compress) as w:
-            rec = _Recorder(node, w, topics or DEFAULT_RECORD)
-            end = time.monotonic() + duration_s
-            while time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.01)
-        return rec.count
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    with _StopOnSignals() as stop:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)  # ours stop the loop instead
+        node = rclpy.create_node("hop_monitor_recorder", context=ctx,
+                                 parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=use_sim_time)])
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        try:
+            t0 = time.monotonic()
+            with open_writer(out, storage, compress) as w:
+                w.set_custom_data(WRITTEN_BY, "hop-monitor record")
+                rec = _Recorder(node, w, topics or DEFAULT_RECORD)
+                end = t0 + duration_s
+                while time.monotonic() < end and not stop:
+                    ex.spin_once(timeout_sec=0.01)
+            if stats is not None:
+                stats.update(rec.stats(t0, stop))
+            return rec.count
+        finally:
+            ex.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
 
 
 def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int = 0, speedup: float = 5.0,
                      storage: str = "mcap", overrides: dict[str, float] | None = None, overwrite: bool = False,
-                     rate_hz: float = 10.0, compress: bool = False) -> dict[str, int]:
+                     rate_hz: float = 10.0, compress: bool = False) -> dict:
     """Run hop_monitor_node (own process, sim time) on the scenario publisher and record its input and
-    output topics through ROS into a bag, stamped with sim time (the bag replays in scenario time)."""
+    output topics through ROS into a bag, stamped with sim time (the bag replays in scenario time).
+    SIGINT/SIGTERM end it early with the bag closed normally, as ``record``; returns ``record``'s stats."""
+    from rclpy.signals import SignalHandlerOptions
+
+    from .bags import WRITTEN_BY, _discard_partial
+
     ensure_local_discovery()
     out = Path(out)
     _prepare_out(out, overwrite)
-    proc = spawn_node(*[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")])
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    pub = TelemetryPublisher(scenario, seed=seed, context=ctx, rate_hz=rate_hz)
-    rec_node = rclpy.create_node("hop_monitor_recorder", context=ctx,
-                                 parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
-    ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    ex.add_node(pub)
-    ex.add_node(rec_node)
-    try:
-        with open_writer(out, storage, compress) as w:
-            rec = _Recorder(rec_node, w, DEFAULT_RECORD)
-            deadline = time.monotonic() + 30
-            while (pub.pubs["speed"].get_subscription_count() < 2
-                   or rec_node.count_publishers("/hop_monitor/margin") == 0):
-                if time.monotonic() > deadline or proc.poll() is not None:
-                    raise BagError("hop_monitor_node did not come up for recording")
-                pub.advance_to(0.0)
-                ex.spin_once(timeout_sec=0.05)
-            pub.index = 0
-            wall0 = time.monotonic()
-            while not pub.done:
-                pub.advance_to((time.monotonic() - wall0) * speedup)
-                ex.spin_once(timeout_sec=0.002)
-            settle = time.monotonic() + 1.0
-            while time.monotonic() < settle:
-                ex.spin_once(timeout_sec=0.02)
-        return {"messages": rec.count}
-    finally:
-        stop_node(proc)
-        ex.shutdown()
-        pub.destroy_node()
-        rec_node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    with _StopOnSignals() as stop:
+        proc = spawn_node(*[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")])
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)  # ours stop the loops instead
+        pub = TelemetryPublisher(scenario, seed=seed, context=ctx, rate_hz=rate_hz)
+        rec_node = rclpy.create_node("hop_monitor_recorder", context=ctx,
+                                     parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
+        ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        ex.add_node(pub)
+        ex.add_node(rec_node)
+        try:
+            t0 = time.monotonic()
+            try:
+                with open_writer(out, storage, compress) as w:
+                    w.set_custom_data(WRITTEN_BY, f"hop-monitor record --scenario {scenario}")
+                    rec = _Recorder(rec_node, w, DEFAULT_RECORD)
+                    deadline = time.monotonic() + 30
+                    while (pub.pubs["speed"].get_subscription_count() < 2
+                           or rec_node.count_publishers("/hop_monitor/margin") == 0) and not stop:
+                        if time.monotonic() > deadline or proc.poll() is not None:
+                            raise BagError("hop_monitor_node did not come up for recording")
+                        pub.advance_to(0.0)
+                        ex.spin_once(timeout_sec=0.05)
+                    pub.index = 0
+                    wall0 = time.monotonic()
+                    while not pub.done and not stop:
+                        pub.advance_to((time.monotonic() - wall0) * speedup)
+                        ex.spin_once(timeout_sec=0.002)
+                    settle = time.monotonic() + (0.0 if stop else 1.0)
+                    while time.monotonic() < settle:
+                        ex.spin_once(timeout_sec=0.02)
+            except BagError:  # nothing recorded: no half-made bag left in the way of a retry
+                _discard_partial(out)
+                raise
+            return rec.stats(t0, stop)
+        finally:
+            stop_node(proc)
+            ex.shutdown()
+            pub.destroy_node()
+            rec_node.destroy_node()
+            rclpy.try_shutdown(context=ctx)

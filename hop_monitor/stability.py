@@ -56,6 +56,7 @@ class ModelOptions:
     full_pitch: bool = False
     power_includes_slip: bool = True
     power_limit_infeasible: bool = True  # study: True; onboard the power check is advisory
+    speed_kind: str = "ground"  # the speed given is the ground speed, or the wheel-based omega_r0 r_r (§7.12)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], **changes: Any) -> "ModelOptions":
@@ -198,7 +199,7 @@ def prepare(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, accel
     """Operating point -> M, C, K -> 5-state matrices and feasibility, broadcast over any batch."""
     with np.errstate(all="ignore"):  # garbage-in rows are flagged INVALID below, not warned
         op = operating_point(vp, speed_mps, grade_rad, accel_mps2,
-                             power_includes_slip=options.power_includes_slip)
+                             power_includes_slip=options.power_includes_slip, speed_kind=options.speed_kind)
         mx = matrices(vp, op, full_pitch=options.full_pitch)
         A = state_matrix(mx)
         D, H_hat = undamped_criteria(mx)

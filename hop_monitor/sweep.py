@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -21,39 +22,72 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 import yaml
 from numba import njit
+from numpy.typing import ArrayLike
 
 from .dynamics import matrices
 from .errors import ConfigError
 from .fastclass import classify_one, cos_table
-from .operating_point import Feasibility, grade_percent_to_rad, operating_point
-from .params import default_config_path
+from .operating_point import MIN_SPEED_MPS, SPEED_KINDS, Feasibility, grade_percent_to_rad, operating_point
+from .params import TRUCK_PARAMS, default_config_path, validate_value
 from .stability import ModelOptions, StabilityClass, evaluate
 from .truck import TruckDescription, VehicleParams, load_truck
 
-__all__ = ["AXES", "Grid", "Scenario", "load_grid", "default_grid_path", "run_sweep", "chunk_result",
-           "scenario_params", "SweepResult", "CHOICES"]
+__all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "Grid", "Scenario",
+           "load_grid", "default_grid_path", "preset_grid_path", "run_sweep", "chunk_result", "chunk_operating_points",
+           "scenario_params", "SweepResult", "choices"]
 
-# Axis order of every case index: the chunk axes first, then the operating-point
-# axes, then the inner (classifier) axes.
+# Axis order of every case index: the chunk axes first (grade, speed), then the operating-point
+# axes, then the inner (classifier) axes. AXES is the order with the percent / km/h axis names; a
+# scenario's own names (``Scenario.names``) have its grade axis (GRADE_AXES) and speed axis
+# (SPEED_AXES) in the first two places (docs/model.md §7.1, §7.13).
 AXES = ("grade_percent", "speed_kmh", "rolling_resistance", "h_m", "a_m", "iyy_kg_m2",
         "tyre_stiffness_front_n_per_m", "tyre_stiffness_rear_n_per_m",
         "tyre_damping_front_n_s_per_m", "tyre_damping_rear_n_s_per_m")
-UNITS = {"grade_percent": "%", "speed_kmh": "km/h", "rolling_resistance": "", "h_m": "m", "a_m": "m",
-         "iyy_kg_m2": "kg m^2", "tyre_stiffness_front_n_per_m": "N/m", "tyre_stiffness_rear_n_per_m": "N/m",
-         "tyre_damping_front_n_s_per_m": "N s/m", "tyre_damping_rear_n_s_per_m": "N s/m"}
-CHOICES = {"grade_to_angle": "beta = atan(grade_percent / 100)",
-           "power_check": "P_r0 = F_r0 r_r omega_r0 / eta, slip included (omega_r0 = V / (r_r (1 - s_r0)))"}
+MPS_PER_MPH = 0.44704  # exact (international mile)
+# grade axis -> what its values mean; speed axis -> m/s per unit
+GRADE_AXES = {"grade_percent": "percent grade G, beta = atan(G / 100) (eq. 2.1): evenly spaced in percent",
+              "grade_deg": "angle in degrees, beta = grade_deg pi / 180: evenly spaced in angle"}
+SPEED_AXES = {"speed_kmh": 1.0 / 3.6, "speed_mph": MPS_PER_MPH}
+UNITS = {"grade_percent": "%", "grade_deg": "deg", "speed_kmh": "km/h", "speed_mph": "mph", "rolling_resistance": "",
+         "h_m": "m", "a_m": "m", "iyy_kg_m2": "kg m^2", "tyre_stiffness_front_n_per_m": "N/m",
+         "tyre_stiffness_rear_n_per_m": "N/m", "tyre_damping_front_n_s_per_m": "N s/m",
+         "tyre_damping_rear_n_s_per_m": "N s/m"}
+# The grid file's ``model:`` block: key -> (ModelOptions field, allowed values)
+MODEL_KEYS = {"speed_kind": ("speed_kind", SPEED_KINDS), "full_pitch": ("full_pitch", (False, True)),
+              "power_check_includes_slip": ("power_includes_slip", (False, True))}
+# ``hop-monitor sweep --preset NAME``: grid files shipped in config/ (docs/model.md §5)
+PRESETS = {"thesis": "reference_grid.yaml", "physical": "physical_grid.yaml"}
+# Version of what a chunk means (grid axes and units, model block, truck block): part of the resume
+# fingerprint and of the manifest, so chunks written under another version are refused by --resume.
+GRID_SCHEMA = 2
 
 
 @dataclass(frozen=True)
 class Scenario:
     name: str
     payload_t: float
-    axes: dict[str, np.ndarray]  # every AXES entry, 1-D, in the grid's units
+    axes: dict[str, np.ndarray]  # every entry of ``names``, 1-D, in the grid's units
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Axis names in case-index order: its grade axis, its speed axis, then AXES[2:]."""
+        grade = next(k for k in GRADE_AXES if k in self.axes)
+        speed = next(k for k in SPEED_AXES if k in self.axes)
+        return (grade, speed) + AXES[2:]
 
     @property
     def shape(self) -> tuple[int, ...]:
-        return tuple(len(self.axes[a]) for a in AXES)
+        return tuple(len(self.axes[a]) for a in self.names)
+
+    def grade_rad(self, values: ArrayLike) -> np.ndarray:
+        """Road angle beta of grade-axis values: atan(G/100) for percent (eq. 2.1), radians for degrees."""
+        if self.names[0] == "grade_deg":
+            return np.deg2rad(np.asarray(values, dtype=np.float64))
+        return grade_percent_to_rad(values)
+
+    def speed_mps(self, values: ArrayLike) -> np.ndarray:
+        """Speed-axis values in m/s (the table speed: ground or wheel-based, as the model's speed_kind)."""
+        return np.asarray(values, dtype=np.float64) * SPEED_AXES[self.names[1]]
 
     @property
     def n_cases(self) -> int:
@@ -68,73 +102,235 @@ class Grid:
     zeta_sm: float
     scenarios: dict[str, Scenario]
     source: str = "reference"
+    # the grid file's ``model:`` block (MODEL_KEYS; keys it leaves out come from the options the caller
+    # passes, i.e. the params file) and ``truck:`` block (truck parameter -> value, over the params file)
+    model: Mapping[str, Any] = field(default_factory=dict)
+    truck: Mapping[str, Any] = field(default_factory=dict)
+
+    def model_options(self, options: ModelOptions | None = None) -> ModelOptions:
+        """``options`` (default: ModelOptions at the grid's zeta_SM) with the grid's model block on top."""
+        options = options or ModelOptions(zeta_sm=self.zeta_sm)
+        return replace(options, **{MODEL_KEYS[k][0]: v for k, v in self.model.items()})
+
+    def truck_for(self, truck: TruckDescription) -> TruckDescription:
+        """``truck`` with the grid's truck block applied (idempotent)."""
+        return _truck_with(truck, self.truck, self.source)
 
     def fingerprint(self, truck: TruckDescription, options: ModelOptions) -> str:
         h = hashlib.sha256()
-        h.update(repr((self.zeta_sm, truck, options)).encode())
+        h.update(repr((GRID_SCHEMA, self.zeta_sm, truck, options)).encode())
         for name, sc in self.scenarios.items():
             h.update(name.encode() + repr(sc.payload_t).encode())
-            for a in AXES:
-                h.update(np.ascontiguousarray(sc.axes[a]).tobytes())
+            for a in sc.names:  # the names carry the units: 9.1 deg is not 9.1 %
+                h.update(a.encode() + np.ascontiguousarray(sc.axes[a]).tobytes())
         return h.hexdigest()[:16]
 
 
 def default_grid_path() -> Path:
-    return default_config_path().with_name("reference_grid.yaml")
+    """The default study: config/reference_grid.yaml, the source's conventions (preset ``thesis``)."""
+    return preset_grid_path("thesis")
 
 
-def _axis(name: str, spec: Any, where: str) -> np.ndarray:
+def preset_grid_path(name: str) -> Path:
+    """The shipped grid file of a preset (PRESETS), next to the reference truck's params file."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
+    return default_config_path().with_name(PRESETS[name])
+
+
+_TRUCK_FIELDS = tuple(s.name.split(".", 1)[1] for s in TRUCK_PARAMS if s.name != "truck.id")
+
+
+def _truck_with(truck: TruckDescription, overrides: Mapping[str, Any], source: str) -> TruckDescription:
+    if not overrides:
+        return truck
+    out = replace(truck, **overrides)
+    out._check_consistency(f"{source} (truck: block over truck {truck.id})")
+    return out
+
+
+# Limits on a grid: beyond them a typo (count: 1000000000) would exhaust memory or run for days.
+MAX_AXIS_COUNT = 10_000  # values per parameter (histograms and chunk files hold one row per value)
+MAX_CASES = 10_000_000_000  # cases per scenario: 300 x the reference study's 33,203,125
+MAX_CHUNK_CASES = 20_000_000  # cases per chunk (one grade x one speed): 8 bytes each per worker
+MAX_CHUNKS = 100_000  # grade x speed values per scenario: one chunk file each
+MAX_WORKERS = 256
+# Physical bounds of each grid parameter (the truck params file's bounds, params.py, for the truck
+# quantities; speed from the slip model's MIN_SPEED_MPS, below which every case would be infeasible
+# with no row of the table saying why, to monitor.top_speed_mps' 60 m/s = 216 km/h; grade to 45 degrees).
+AXIS_BOUNDS: dict[str, tuple[float, float, bool]] = {  # (lo, hi, lo_open)
+    "grade_percent": (-100.0, 100.0, False), "grade_deg": (-45.0, 45.0, False),
+    "speed_kmh": (MIN_SPEED_MPS * 3.6, 216.0, False), "speed_mph": (MIN_SPEED_MPS / MPS_PER_MPH, 60.0 / MPS_PER_MPH, False),
+    "rolling_resistance": (0.0, 0.5, False), "h_m": (0.0, 20.0, True), "a_m": (0.0, 20.0, True),
+    "iyy_kg_m2": (1.0e3, 1.0e9, False), "tyre_stiffness_front_n_per_m": (1.0e3, 1.0e9, False),
+    "tyre_stiffness_rear_n_per_m": (1.0e3, 1.0e9, False), "tyre_damping_front_n_s_per_m": (0.0, 1.0e8, False),
+    "tyre_damping_rear_n_s_per_m": (0.0, 1.0e8, False)}
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _axis_count(name: str, spec: Any, where: str) -> int:
+    """How many values ``spec`` has; checks its form (not its size)."""
     if isinstance(spec, Mapping):
         unknown = set(spec) - {"min", "max", "count"}
         if unknown or not {"min", "max", "count"} <= set(spec):
             raise ConfigError(f"{where}: {name} must be a number or {{min, max, count}} (got keys {sorted(spec)})")
         lo, hi, n = spec["min"], spec["max"], spec["count"]
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi)) or \
-                not isinstance(n, int) or n < 1:
+        if not all(_is_number(x) for x in (lo, hi)) or not isinstance(n, int) or isinstance(n, bool) or n < 1:
             raise ConfigError(f"{where}: {name} = {dict(spec)} needs numeric min/max and an integer count >= 1")
         if n > 1 and not hi > lo:
             raise ConfigError(f"{where}: {name} max {hi} must exceed min {lo}")
-        return np.linspace(float(lo), float(hi), n) if n > 1 else np.array([float(lo)])
-    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        return np.array([float(spec)])
+        return n
+    if _is_number(spec):
+        return 1
     raise ConfigError(f"{where}: {name} = {spec!r} must be a number or {{min, max, count}}")
 
 
-def load_grid(path: str | Path | None = None) -> Grid:
-    """Read a grid YAML (see config/reference_grid.yaml); every parameter named and checked."""
+def _axis(name: str, spec: Any, where: str) -> np.ndarray:
+    n = _axis_count(name, spec, where)
+    if n > MAX_AXIS_COUNT:
+        raise ConfigError(f"{where}: {name} count {n:,} is beyond the limit of {MAX_AXIS_COUNT:,} values per parameter")
+    values = np.linspace(float(spec["min"]), float(spec["max"]), n) if n > 1 else \
+        np.array([float(spec["min"] if isinstance(spec, Mapping) else spec)])
+    lo, hi, lo_open = AXIS_BOUNDS[name]
+    vmin, vmax = float(values[0]), float(values[-1])
+    if (vmin <= lo if lo_open else vmin < lo) or vmax > hi:
+        unit = f" {UNITS[name]}" if UNITS[name] else ""
+        got = f"{vmin:g}" if n == 1 else f"{vmin:g} to {vmax:g}"
+        raise ConfigError(f"{where}: {name} = {got}{unit} is out of range: allowed "
+                          f"{'(' if lo_open else '['}{lo:g}, {hi:g}]{unit}")
+    return values
+
+
+def _number(value: Any, what: str, where: str) -> float:
+    if not _is_number(value):
+        raise ConfigError(f"{where}: {what} = {value!r} must be a number")
+    return float(value)
+
+
+def load_grid(path: str | Path | None = None, truck: TruckDescription | None = None) -> Grid:
+    """Read a grid YAML (see config/reference_grid.yaml); every parameter named and checked.
+
+    With ``truck``, payloads beyond 1.5 x its capacity (where the monitor clips) and CG positions
+    outside its wheelbase are refused too."""
     path = Path(path) if path is not None else default_grid_path()
     try:
         doc = yaml.safe_load(path.read_text())
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read grid file: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid YAML: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
     where = str(path)
     if not isinstance(doc, Mapping) or not isinstance(doc.get("scenarios"), Mapping) or not doc["scenarios"]:
         raise ConfigError(f"{where}: needs a 'scenarios:' mapping (e.g. empty: {{payload_t: 0}})")
-    unknown = set(doc) - {"zeta_sm", "parameters", "scenarios"}
+    unknown = set(doc) - {"zeta_sm", "parameters", "scenarios", "model", "truck"}
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
-    zeta_sm = float(doc.get("zeta_sm", 0.05))
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(map(str, unknown)))} "
+                          "(known: zeta_sm, model, truck, parameters, scenarios)")
+    zeta_sm = _number(doc.get("zeta_sm", 0.05), "zeta_sm", where)
     if not 0 < zeta_sm < 0.5:
         raise ConfigError(f"{where}: zeta_sm = {zeta_sm} is out of range: allowed (0, 0.5)")
-    common = dict(doc.get("parameters") or {})
+    model = _model_block(doc.get("model"), where)
+    truck_over = _truck_block(doc.get("truck"), where)
+    if truck is not None:
+        truck = _truck_with(truck, truck_over, where)
+    common = doc.get("parameters") or {}
+    if not isinstance(common, Mapping):
+        raise ConfigError(f"{where}: 'parameters:' must be a mapping of parameter: value")
+    common = dict(common)
+    cap_t = None if truck is None else 1.5 * truck.payload_capacity_kg / 1000.0
+    known = tuple(GRADE_AXES) + tuple(SPEED_AXES) + AXES[2:]
     scenarios = {}
     for name, sc in doc["scenarios"].items():
-        sc = dict(sc or {})
+        sc = sc or {}
+        if not isinstance(sc, Mapping):
+            raise ConfigError(f"{where}: scenario '{name}' must be a mapping (e.g. {{payload_t: 0}})")
+        sc = dict(sc)
         if "payload_t" not in sc:
             raise ConfigError(f"{where}: scenario '{name}' needs payload_t")
-        payload = float(sc.pop("payload_t"))
+        payload = _number(sc.pop("payload_t"), f"scenario '{name}' payload_t", where)
+        if payload < 0 or (cap_t is not None and payload > cap_t):
+            allowed = f"[0, {cap_t:g}] t (1.5 x the capacity of truck {truck.id})" if cap_t is not None else ">= 0 t"
+            raise ConfigError(f"{where}: scenario '{name}' payload_t = {payload:g} t is out of range: allowed {allowed}")
+        # a scenario's value replaces the common one, also across units (speed_mph replaces speed_kmh)
         merged = {**common, **sc}
-        bad = set(merged) - set(AXES)
+        for group in (GRADE_AXES, SPEED_AXES):
+            if any(k in sc for k in group):
+                merged = {k: v for k, v in merged.items() if k not in group or k in sc}
+        bad = set(merged) - set(known)
         if bad:
-            raise ConfigError(f"{where}: unknown parameter(s) {', '.join(sorted(bad))} "
-                              f"(known: {', '.join(AXES)}, payload_t)")
-        missing = [a for a in AXES if a not in merged]
+            raise ConfigError(f"{where}: unknown parameter(s) {', '.join(sorted(map(str, bad)))} "
+                              f"(known: {', '.join(known)}, payload_t)")
+        for what, group in (("grade", GRADE_AXES), ("speed", SPEED_AXES)):
+            given = [k for k in group if k in merged]
+            if len(given) > 1:
+                raise ConfigError(f"{where}: scenario '{name}' has {' and '.join(given)}: give the {what} axis "
+                                  f"exactly once, as one of {', '.join(group)}")
+        names = tuple(next((k for k in group if k in merged), next(iter(group))) for group in (GRADE_AXES, SPEED_AXES))
+        names += AXES[2:]
+        missing = [a for a in names if a not in merged]
         if missing:
-            raise ConfigError(f"{where}: scenario '{name}' has no value for {', '.join(missing)}")
-        scenarios[str(name)] = Scenario(str(name), payload, {a: _axis(a, merged[a], f"{where} [{name}]") for a in AXES})
-    return Grid(zeta_sm, scenarios, str(path))
+            alt = {"grade_percent": "grade_percent or grade_deg", "speed_kmh": "speed_kmh or speed_mph"}
+            raise ConfigError(f"{where}: scenario '{name}' has no value for {', '.join(alt.get(a, a) for a in missing)}")
+        if scenarios and names != next(iter(scenarios.values())).names:
+            first = next(iter(scenarios.values()))
+            raise ConfigError(f"{where}: scenario '{name}' has axes {names[0]}, {names[1]} but scenario "
+                              f"'{first.name}' has {first.names[0]}, {first.names[1]}: every scenario needs the same units")
+        # sizes before any array is made
+        counts = [_axis_count(a, merged[a], f"{where} [{name}]") for a in names]
+        n_cases, n_chunks, n_chunk = math.prod(counts), counts[0] * counts[1], math.prod(counts[2:])
+        dims = " x ".join(f"{c:,}" for c in counts)
+        if n_cases > MAX_CASES:
+            raise ConfigError(f"{where}: scenario '{name}' has {n_cases:,} cases ({dims}): beyond the limit of "
+                              f"{MAX_CASES:,} cases per scenario")
+        if n_chunks > MAX_CHUNKS or n_chunk > MAX_CHUNK_CASES:
+            raise ConfigError(f"{where}: scenario '{name}' ({n_cases:,} cases, {dims}) has {n_chunks:,} chunks "
+                              f"(grade x speed) of {n_chunk:,} cases: beyond the limits of {MAX_CHUNKS:,} chunks "
+                              f"and {MAX_CHUNK_CASES:,} cases per chunk")
+        axes = {a: _axis(a, merged[a], f"{where} [{name}]") for a in names}
+        if truck is not None and not axes["a_m"][-1] < truck.wheelbase_m:
+            raise ConfigError(f"{where} [{name}]: a_m up to {axes['a_m'][-1]:g} m is out of range: allowed "
+                              f"(0, {truck.wheelbase_m:g}) m (the CG between the axles of truck {truck.id})")
+        scenarios[str(name)] = Scenario(str(name), payload, axes)
+    return Grid(zeta_sm, scenarios, str(path), model, truck_over)
+
+
+def _model_block(block: Any, where: str) -> dict[str, Any]:
+    """The grid file's ``model:`` block, checked: {speed_kind: ground|wheel, full_pitch: bool,
+    power_check_includes_slip: bool}, each optional."""
+    if block is None:
+        return {}
+    if not isinstance(block, Mapping):
+        raise ConfigError(f"{where}: 'model:' must be a mapping (e.g. {{speed_kind: wheel, full_pitch: true}})")
+    bad = set(block) - set(MODEL_KEYS)
+    if bad:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(map(str, bad)))} in 'model:' "
+                          f"(known: {', '.join(MODEL_KEYS)})")
+    out = {}
+    for key, value in block.items():
+        allowed = MODEL_KEYS[key][1]
+        ok = value in allowed and isinstance(value, bool) == isinstance(allowed[0], bool)
+        if not ok:
+            text = "true or false" if isinstance(allowed[0], bool) else "one of " + ", ".join(allowed)
+            raise ConfigError(f"{where}: model.{key} = {value!r} is not allowed: expected {text}")
+        out[key] = value
+    return out
+
+
+def _truck_block(block: Any, where: str) -> dict[str, Any]:
+    """The grid file's ``truck:`` block: truck parameters (names as in the params file, without 'truck.')
+    that the study uses instead of the params file's, each checked against its range."""
+    if block is None:
+        return {}
+    if not isinstance(block, Mapping):
+        raise ConfigError(f"{where}: 'truck:' must be a mapping of truck parameter: value (e.g. {{power_max_w: 1864250.0}})")
+    bad = set(block) - set(_TRUCK_FIELDS)
+    if bad:
+        raise ConfigError(f"{where}: unknown truck parameter(s) {', '.join(sorted(map(str, bad)))} in 'truck:' "
+                          "(names as in the truck params file without 'truck.', e.g. power_max_w)")
+    return {k: validate_value(f"truck.{k}", v, source=where) for k, v in block.items()}
 
 
 # ---------------------------------------------------------------- the compiled loop
@@ -210,14 +406,15 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
 
 def scenario_params(truck: TruckDescription, sc: Scenario, index: tuple[np.ndarray, ...] | None = None) -> tuple[
         VehicleParams, np.ndarray, np.ndarray]:
-    """VehicleParams, speed (m/s), grade (rad) for cases of a scenario (``index``: arrays per axis, or the
-    full broadcast grid when None)."""
+    """VehicleParams, speed (m/s: the table speed, ground or wheel-based as the model's speed_kind), grade
+    (rad) for cases of a scenario (``index``: arrays per axis, or the full broadcast grid when None)."""
     ax = sc.axes
+    names = sc.names
     if index is None:
-        n = len(AXES)
-        vals = {a: ax[a].reshape([-1 if k == j else 1 for k in range(n)]) for j, a in enumerate(AXES)}
+        n = len(names)
+        vals = {a: ax[a].reshape([-1 if k == j else 1 for k in range(n)]) for j, a in enumerate(names)}
     else:
-        vals = {a: ax[a][index[j]] for j, a in enumerate(AXES)}
+        vals = {a: ax[a][index[j]] for j, a in enumerate(names)}
     base = truck.at_payload(sc.payload_t * 1000.0)
     a = vals["a_m"]
     vp = base.replace(
@@ -227,11 +424,29 @@ def scenario_params(truck: TruckDescription, sc: Scenario, index: tuple[np.ndarr
         k_rear_n_per_m=truck.tyres_rear * vals["tyre_stiffness_rear_n_per_m"],
         c_front_n_s_per_m=truck.tyres_front * vals["tyre_damping_front_n_s_per_m"],
         c_rear_n_s_per_m=truck.tyres_rear * vals["tyre_damping_rear_n_s_per_m"])
-    return vp, vals["speed_kmh"] / 3.6, grade_percent_to_rad(vals["grade_percent"])
+    return vp, sc.speed_mps(vals[names[1]]), sc.grade_rad(vals[names[0]])
 
 
 def _flat9(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.reshape(-1, 9))
+
+
+def chunk_operating_points(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int],
+                           options: ModelOptions) -> tuple[VehicleParams, Any]:
+    """The chunk's vehicles (tyre springs and dampers zeroed) and operating points over (rho, h, a), flattened
+    in that order: the core's ``operating_point``, vectorised, with the model's speed kind and power check."""
+    ax = sc.axes
+    base = truck.at_payload(sc.payload_t * 1000.0)
+    R, H, A = np.meshgrid(ax["rolling_resistance"], ax["h_m"], ax["a_m"], indexing="ij")
+    R, H, A = R.ravel(), H.ravel(), A.ravel()
+    zero = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0, c_rear_n_s_per_m=0.0)
+    vp = base.replace(rho=R, h_m=H, a_m=A, b_m=truck.wheelbase_m - A, **zero)
+    V = float(sc.speed_mps(ax[sc.names[1]][chunk[1]]))
+    beta = float(sc.grade_rad(ax[sc.names[0]][chunk[0]]))
+    with np.errstate(all="ignore"):
+        op = operating_point(vp, V, beta, 0.0, power_includes_slip=options.power_includes_slip,
+                             speed_kind=options.speed_kind)
+    return vp, op
 
 
 def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], options: ModelOptions,
@@ -242,15 +457,9 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
     ax = sc.axes
     shape = sc.shape
     base = truck.at_payload(sc.payload_t * 1000.0)
-    # operating points over (rho, h, a): the core, vectorised
-    R, H, A = np.meshgrid(ax["rolling_resistance"], ax["h_m"], ax["a_m"], indexing="ij")
-    R, H, A = R.ravel(), H.ravel(), A.ravel()
+    vp, op = chunk_operating_points(truck, sc, chunk, options)
+    R = vp.rho
     zero = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0, c_rear_n_s_per_m=0.0)
-    vp = base.replace(rho=R, h_m=H, a_m=A, b_m=truck.wheelbase_m - A, **zero)
-    V = ax["speed_kmh"][vi] / 3.6
-    beta = float(grade_percent_to_rad(ax["grade_percent"][gi]))
-    with np.errstate(all="ignore"):
-        op = operating_point(vp, V, beta, 0.0, power_includes_slip=options.power_includes_slip)
     flags = op.flags
     blocking = flags if options.power_limit_infeasible else flags & np.uint8(~Feasibility.POWER_LIMIT & 0xFF)
     feasible = blocking == 0
@@ -307,12 +516,20 @@ def _save_chunk(path: Path, res: dict[str, Any]) -> None:
     os.replace(tmp, path)  # atomic: an interrupted write never leaves a half chunk
 
 
-def _load_chunk(path: Path) -> dict[str, Any]:
-    doc = json.loads(path.read_text())
-    return {"chunk": tuple(doc["chunk"]), "counts": np.array(doc["counts"], dtype=np.int64),
-            "flag_counts": doc["flag_counts"], "hist": {k: np.array(v) for k, v in doc["hist"].items()},
-            "tally": doc["tally"], "unstable_index": np.array(doc["unstable_index"], dtype=np.int64),
-            "n_cases": doc["n_cases"]}
+def _load_chunk(path: Path, chunk: tuple[int, int] | None = None) -> dict[str, Any] | None:
+    """A saved chunk result; None when the file is unreadable, not a chunk or not ``chunk`` (a damaged file:
+    --resume computes that chunk again instead of failing or counting wrong data)."""
+    try:
+        doc = json.loads(path.read_text())
+        r = {"chunk": tuple(doc["chunk"]), "counts": np.array(doc["counts"], dtype=np.int64),
+             "flag_counts": doc["flag_counts"], "hist": {k: np.array(v) for k, v in doc["hist"].items()},
+             "tally": doc["tally"], "unstable_index": np.array(doc["unstable_index"], dtype=np.int64),
+             "n_cases": doc["n_cases"]}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if chunk is not None and r["chunk"] != tuple(chunk):
+        return None
+    return r
 
 
 _WORKER_STATE: dict[str, Any] = {}
@@ -336,6 +553,7 @@ class SweepResult:
     workers: int = 1
     recomputed_chunks: int = 0
     reused_chunks: int = 0
+    truck: TruckDescription | None = None  # the truck the study used (the grid's truck block applied)
 
 
 def _warm_kernel() -> None:
@@ -348,39 +566,58 @@ def _warm_kernel() -> None:
 def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None = None,
               options: ModelOptions | None = None, scenarios: Iterable[str] | None = None, workers: int | None = None,
               resume: bool = False, scheduler: str | None = None, progress: bool = True,
-              eigen_sample: int = 20000) -> SweepResult:
-    """Run the study into ``out_dir``; see ``report`` for the files written."""
-    truck = truck or load_truck()[0]
-    options = options or ModelOptions(zeta_sm=grid.zeta_sm)
+              eigen_sample: int = 20000, scheduler_timeout_s: float = 5.0) -> SweepResult:
+    """Run the study into ``out_dir``; see ``report`` for the files written.
+
+    The grid file defines the study: its ``truck:`` block is applied over ``truck`` (default: the reference
+    truck) and its ``model:`` block over ``options`` (default: ModelOptions at the grid's zeta_SM); what the
+    grid leaves out comes from those."""
+    truck = grid.truck_for(truck or load_truck()[0])
+    options = grid.model_options(options)
     names = list(scenarios) if scenarios else list(grid.scenarios)
     for n in names:
         if n not in grid.scenarios:
             raise ConfigError(f"unknown scenario '{n}' (grid has: {', '.join(grid.scenarios)})")
     out = Path(out_dir)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
+    _remove_report(out)  # an earlier report describes other chunks: write_report writes this run's
     manifest = out / "chunks" / "manifest.json"
     fp = grid.fingerprint(truck, options)
-    if manifest.exists():
-        old = json.loads(manifest.read_text()).get("fingerprint")
-        if resume and old != fp:
+    if resume:
+        try:
+            doc = json.loads(manifest.read_text()) if manifest.exists() else None
+            old, schema = (None, None) if doc is None else (doc.get("fingerprint"), doc.get("schema", 1))
+        except (OSError, ValueError, AttributeError):
+            old, schema = "unreadable", None
+        if old is None and any(p.name != "manifest.json" for p in (out / "chunks").glob("*.json")):
+            old = "missing"
+        if old is not None and schema is not None and schema != GRID_SCHEMA:
+            raise ConfigError(f"{out}: --resume over chunks written by another hop-monitor version (grid schema "
+                              f"{schema}, this one writes {GRID_SCHEMA}: axes, units and model conventions may "
+                              f"differ); use a new --out or drop --resume")
+        if old is not None and old != fp:
             raise ConfigError(f"{out}: --resume with a different grid, truck or options than the chunks on disk "
                               f"(fingerprint {old} != {fp}); use a new --out or drop --resume")
-        if not resume:
-            for p in (out / "chunks").glob("*.json"):
-                p.unlink()
-    manifest.write_text(json.dumps({"fingerprint": fp, "grid": grid.source}))
+    else:  # chunks on disk, whatever made them, are not this run's
+        for p in (out / "chunks").glob("*.json"):
+            p.unlink()
+    tmp = manifest.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"schema": GRID_SCHEMA, "fingerprint": fp, "grid": grid.source}))
+    os.replace(tmp, manifest)  # atomic, as the chunks
     tasks = [(n, c) for n in names for c in grid.scenarios[n].chunks()]
     done: dict[tuple[str, tuple[int, int]], dict[str, Any]] = {}
     todo = []
     for t in tasks:
         p = _chunk_path(out, *t)
-        if resume and p.exists():
-            done[t] = _load_chunk(p)
+        r = _load_chunk(p, t[1]) if resume and p.exists() else None
+        if r is not None:
+            done[t] = r
         else:
             todo.append(t)
-    n_workers = workers or os.cpu_count() or 1
+    n_workers = usable_workers(workers, len(todo))
     total_cases = sum(grid.scenarios[n].n_cases for n in names)
-    res = SweepResult(grid, options, workers=n_workers, reused_chunks=len(done), recomputed_chunks=len(todo))
+    res = SweepResult(grid, options, workers=n_workers, reused_chunks=len(done), recomputed_chunks=len(todo),
+                      truck=truck)
     t0 = time.perf_counter()
     bar = _progress(total_cases, progress, initial=sum(d["n_cases"] for d in done.values()))
 
@@ -389,20 +626,26 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
         done[task] = r
         bar(r["n_cases"])
 
-    if todo:
-        if scheduler:
-            _run_dask(scheduler, truck, grid, options, todo, finish)
-        elif n_workers == 1:
+    try:
+        if todo and scheduler:
+            _run_dask(scheduler, truck, grid, options, todo, finish, timeout_s=scheduler_timeout_s)
+        elif todo and n_workers == 1:
             for t in todo:
                 finish(t, chunk_result(truck, grid.scenarios[t[0]], t[1], options))
-        else:
+        elif todo:
             _warm_kernel()
             import multiprocessing as mp
+            import signal
             _WORKER_STATE.update(truck=truck, grid=grid, options=options)
             ctx = mp.get_context("fork")
-            with ctx.Pool(n_workers) as pool:
+            # Ctrl-C reaches the whole process group: workers ignore it, this process stops them (no tracebacks)
+            with ctx.Pool(n_workers, initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
                 for t, r in zip(todo, pool.imap(_worker_run, todo, chunksize=1)):
                     finish(t, r)
+    except KeyboardInterrupt:
+        bar(None)
+        raise KeyboardInterrupt(f"{len(done)} of {len(tasks)} chunks done, kept in {out / 'chunks'}; "
+                                "rerun with --resume to finish (no report written)") from None
     bar(None)
     res.wall_s = time.perf_counter() - t0
     for n in names:
@@ -411,12 +654,34 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
     return res
 
 
-def _run_dask(address: str, truck, grid, options, todo, finish: Callable) -> None:
+def usable_cores() -> int:
+    """CPUs this process may run on (the affinity mask, as in a container), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def usable_workers(requested: int | None, n_chunks: int) -> int:
+    """Processes to start: ``requested`` (default: all cores), never more than the cores or the chunks
+    to compute (more only fight over the cores and multiply the memory); beyond MAX_WORKERS is refused."""
+    if requested is not None and not 1 <= requested <= MAX_WORKERS:
+        raise ConfigError(f"workers = {requested} is out of range: allowed [1, {MAX_WORKERS}]")
+    return max(1, min(requested or usable_cores(), usable_cores(), n_chunks))
+
+
+def _run_dask(address: str, truck, grid, options, todo, finish: Callable, timeout_s: float = 5.0) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise ConfigError("--scheduler needs the optional dependency 'distributed' (pip install dask[distributed])") from None
-    with Client(address, timeout="20s") as client:
+    try:
+        client = Client(address, timeout=f"{timeout_s}s")
+    except (OSError, ValueError, TypeError) as exc:  # unreachable (OSError: timed out), malformed address
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ConfigError(f"cannot connect to the Dask scheduler at {address!r} within {timeout_s:g} s "
+                          f"({detail})") from None
+    with client:
         futs = {client.submit(_dask_run, truck, grid, options, t, pure=False): t for t in todo}
         for fut in as_completed(futs):
             finish(futs[fut], fut.result())
@@ -446,12 +711,12 @@ def _aggregate(truck, sc: Scenario, chunks: list[dict[str, Any]], options: Model
         for k, v in c["tally"].items():
             tally[k] = tally.get(k, 0) + v
     # histograms: chunk axes from the chunk index, the rest summed over chunks
-    hist = {a: np.zeros((4, len(sc.axes[a])), dtype=np.int64) for a in AXES}
+    hist = {a: np.zeros((4, len(sc.axes[a])), dtype=np.int64) for a in sc.names}
     for c in chunks:
         gi, vi = c["chunk"]
         tot = c["counts"]
-        hist["grade_percent"][:, gi] += tot
-        hist["speed_kmh"][:, vi] += tot
+        hist[sc.names[0]][:, gi] += tot
+        hist[sc.names[1]][:, vi] += tot
         for k, v in c["hist"].items():
             hist[k] += v
     unstable = np.sort(np.concatenate([c["unstable_index"] for c in chunks])) if chunks else np.zeros(0, np.int64)
@@ -485,9 +750,35 @@ def _root_locus_sample(truck, sc: Scenario, options: ModelOptions, n: int) -> di
 
 
 # ---------------------------------------------------------------- report
+def choices(grid: Grid, options: ModelOptions, truck: TruckDescription | None = None) -> dict[str, str]:
+    """The conventions a study used, in words (table.txt's "Choices" line, counts.json's ``choices``;
+    docs/model.md §7)."""
+    sc = next(iter(grid.scenarios.values()))
+    grade, speed = sc.names[0], sc.names[1]
+    wheel = options.speed_kind == "wheel"
+    out = {"grade_to_angle": "beta = atan(grade_percent / 100), grid evenly spaced in percent"
+           if grade == "grade_percent" else "beta = grade_deg pi / 180, grid evenly spaced in angle",
+           "speed_grid": "speed_kmh / 3.6" if speed == "speed_kmh" else f"speed_mph x {MPS_PER_MPH} m/s",
+           "speed_kind": "wheel: the table speed is V0 = omega_r0 r_r, ground speed V = V0 (1 - s_r0)" if wheel
+           else "ground: the table speed is V, omega_r0 = V / (r_r (1 - s_r0))"}
+    if options.power_includes_slip:
+        out["power_check"] = ("P_r0 = F_r0 r_r omega_r0 / eta = F_r0 V0 / eta (wheel speed: no slip term)" if wheel
+                              else "P_r0 = F_r0 r_r omega_r0 / eta, slip included (omega_r0 = V / (r_r (1 - s_r0)))")
+    else:
+        out["power_check"] = ("P_r0 = F_r0 V / eta = F_r0 V0 (1 - s_r0) / eta, slip excluded" if wheel
+                              else "P_r0 = F_r0 V / eta, slip excluded")
+    if truck is not None:
+        out["power_max"] = f"P_max = {truck.power_max_w:,.0f} W" + (" (grid truck: block)" if "power_max_w" in grid.truck
+                                                                     else "")
+    out["full_pitch"] = ("on: eq. 3.8, K21 += mu_r0 N_r0, K22 += -rho a N_f0 + rho b N_r0" if options.full_pitch
+                         else "off: eqs. 3.4-3.5 only")
+    return out
+
+
 def summary(res: SweepResult) -> dict[str, Any]:
     """The publication's tables for every scenario, JSON-ready."""
-    out: dict[str, Any] = {"zeta_sm": res.options.zeta_sm, "choices": CHOICES, "grid": res.grid.source,
+    out: dict[str, Any] = {"zeta_sm": res.options.zeta_sm, "choices": choices(res.grid, res.options, res.truck),
+                           "grid": res.grid.source,
                            "wall_s": round(res.wall_s, 3), "workers": res.workers,
                            "chunks_recomputed": res.recomputed_chunks, "chunks_reused": res.reused_chunks,
                            "scenarios": {}}
@@ -557,40 +848,95 @@ def format_table(summ: dict[str, Any]) -> str:
 
 
 def write_report(res: SweepResult, out_dir: str | Path) -> dict[str, Any]:
-    """counts.json, table.txt, unstable_cases.csv, histogram and root-locus PNGs in ``out_dir``."""
+    """counts.json, table.txt, unstable_cases.csv, histogram and root-locus PNGs in ``out_dir``.
+
+    They are written in ``out_dir/.sweep-partial/`` and renamed into ``out_dir`` once all are complete,
+    counts.json last (the "complete" marker); an earlier report there is removed first (by name, counts.json
+    first). An interrupted or failed call leaves no report files at all; the chunks are not touched."""
     from . import plots
 
     out = Path(out_dir)
-    summ = summary(res)
-    (out / "counts.json").write_text(json.dumps(summ, indent=2))
-    (out / "table.txt").write_text(format_table(summ) + "\n")
-    _write_unstable_csv(res, out / "unstable_cases.csv")
-    axes_values = {n: res.grid.scenarios[n].axes for n in res.scenarios}
-    plots.sweep_histograms(res.scenarios, axes_values, 2, "Unstable cases per parameter value",
-                           out / "histograms_unstable.png")
-    plots.sweep_histograms(res.scenarios, axes_values, 1, "Potentially unstable cases per parameter value",
-                           out / "histograms_potentially_unstable.png")
-    plots.root_locus(res.scenarios, res.options.zeta_sm, out / "root_locus.png")
+    _remove_report(out)
+    stage = out / ".sweep-partial"
+    stage.mkdir()
+    try:
+        summ = summary(res)
+        (stage / "counts.json").write_text(json.dumps(summ, indent=2))
+        (stage / "table.txt").write_text(format_table(summ) + "\n")
+        _write_unstable_csv(res, stage / "unstable_cases.csv")
+        axes_values = {n: res.grid.scenarios[n].axes for n in res.scenarios}
+        plots.sweep_histograms(res.scenarios, axes_values, 2, "Unstable cases per parameter value",
+                               stage / "histograms_unstable.png")
+        plots.sweep_histograms(res.scenarios, axes_values, 1, "Potentially unstable cases per parameter value",
+                               stage / "histograms_potentially_unstable.png")
+        plots.root_locus(res.scenarios, res.options.zeta_sm, stage / "root_locus.png")
+        for name in reversed(REPORT_FILES):  # counts.json last
+            (stage / name).replace(out / name)
+    except KeyboardInterrupt:
+        raise KeyboardInterrupt(f"no report written to {out}; the chunks are kept (rerun with --resume)") from None
+    finally:
+        _clear_stage(stage, strict=False)
     return summ
 
 
+# what write_report writes, the "complete" marker first
+REPORT_FILES = ("counts.json", "table.txt", "unstable_cases.csv", "histograms_unstable.png",
+                "histograms_potentially_unstable.png", "root_locus.png")
+
+
+def _remove_report(out: Path) -> None:
+    """Remove the report files of an earlier run in ``out`` (by name, counts.json first) and write_report's
+    staging directory left by a killed run; a directory where a report file belongs is refused."""
+    for name in REPORT_FILES:
+        if (out / name).is_dir() and not (out / name).is_symlink():
+            raise ConfigError(f"{out / name}: is a directory, not a sweep output (use another --out)")
+    _clear_stage(out / ".sweep-partial", strict=True)
+    for name in REPORT_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
+def _clear_stage(stage: Path, strict: bool) -> None:
+    """Remove write_report's staging directory (only report files and their ``.partial`` temporaries in it);
+    with ``strict``, anything else in it is refused (ConfigError)."""
+    if not (stage.exists() or stage.is_symlink()):
+        return
+    if stage.is_dir() and not stage.is_symlink():
+        ours = set(REPORT_FILES) | {f".{n}.partial" for n in REPORT_FILES}
+        for p in stage.iterdir():
+            if p.name in ours and (p.is_file() or p.is_symlink()):
+                p.unlink()
+        try:
+            stage.rmdir()
+            return
+        except OSError:
+            pass
+    if strict:
+        raise ConfigError(f"{stage}: holds files hop-monitor did not write there; remove it or use another --out")
+
+
 def _write_unstable_csv(res: SweepResult, path: Path) -> None:
-    cols = ["scenario", "case_index"] + [f"{a}" for a in AXES] + [
+    names = next(iter(res.grid.scenarios.values())).names  # every scenario has the same axes (load_grid)
+    cols = ["scenario", "case_index"] + [f"{a}" for a in names] + [
         "class_eigen", "zeta_min", "frequency_hz", "growth_rate_per_s", "D", "H_hat"] + [
         f"eig{k}_{p}" for k in range(1, 6) for p in ("re", "im")]
-    with path.open("w") as fh:
-        fh.write(",".join(cols) + "\n")
-        for name, sc in res.scenarios.items():
-            u = sc["unstable"]
-            axes = res.grid.scenarios[name].axes
-            for k in range(len(u["class"])):
-                idx = u["index"][k]
-                vals = [name, str(int(sc["unstable_index"][k]))]
-                vals += [repr(float(axes[a][idx[j]])) for j, a in enumerate(AXES)]
-                vals += [StabilityClass(int(u["class"][k])).name] + [repr(float(u[x][k])) for x in
-                                                                     ("zeta_min", "freq", "growth", "D", "H")]
-                vals += [repr(float(getattr(e, p))) for e in u["eig"][k] for p in ("real", "imag")]
-                fh.write(",".join(vals) + "\n")
+    tmp = path.with_name(f".{path.name}.partial")  # ``path`` appears only complete
+    try:
+        with tmp.open("w") as fh:
+            fh.write(",".join(cols) + "\n")
+            for name, sc in res.scenarios.items():
+                u = sc["unstable"]
+                axes = res.grid.scenarios[name].axes
+                for k in range(len(u["class"])):
+                    idx = u["index"][k]
+                    vals = [name, str(int(sc["unstable_index"][k]))]
+                    vals += [repr(float(axes[a][idx[j]])) for j, a in enumerate(names)]
+                    vals += [StabilityClass(int(u["class"][k])).name] + [repr(float(u[x][k])) for x in
+                                                                         ("zeta_min", "freq", "growth", "D", "H")]
+                    vals += [repr(float(getattr(e, p))) for e in u["eig"][k] for p in ("real", "imag")]
+                    fh.write(",".join(vals) + "\n")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------- fast path vs eigenvalues
@@ -603,8 +949,8 @@ def cross_check(grid: Grid, n_cases: int, *, truck: TruckDescription | None = No
     is within ``tol`` |s| of 0 (unstable vs not) or its zeta_min within ``tol`` of
     zeta_SM (potentially unstable vs stable).
     """
-    truck = truck or load_truck()[0]
-    options = options or ModelOptions(zeta_sm=grid.zeta_sm)
+    truck = grid.truck_for(truck or load_truck()[0])
+    options = grid.model_options(options)
     rng = np.random.default_rng(seed)
     tasks = [(n, c) for n, sc in grid.scenarios.items() for c in sc.chunks()]
     order = rng.permutation(len(tasks))

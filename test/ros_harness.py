@@ -101,7 +101,7 @@ class Harness:
         self.wait_for(lambda: len(self.out["margin"]) >= self.node.monitor.cycles, timeout=5.0, what="outputs")
         self.spin(0.02)
 
-    def status(self, name: str = "hop_monitor: power hop"):
+    def status(self, name: str = "/hop_monitor: power hop"):
         for arr in reversed(self.out["diagnostics"]):
             for st in arr.status:
                 if st.name == name:

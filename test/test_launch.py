@@ -286,7 +286,8 @@ def _wildcard_copy(src: Path, tmp_path: Path) -> Path:
     """The same params with the top key '/**' (applies to the node under any namespace)."""
     doc = yaml.safe_load(src.read_text(encoding="utf-8"))
     out = tmp_path / f"wild_{src.name}"
-    out.write_text(yaml.safe_dump({"/**": doc["hop_monitor"]}))
+    (section,) = doc.values()
+    out.write_text(yaml.safe_dump({"/**": section}))
     return out
 
 
@@ -327,9 +328,7 @@ def _run_node(cmd: list[str], want: str, timeout: float = 60.0) -> tuple[int, st
 @pytest.mark.ros
 @pytest.mark.parametrize("case", [
     "defaults", "worn_sim_debug", "wildcard_file_namespaced",
-    pytest.param("node_key_file_namespaced", marks=pytest.mark.xfail(strict=True, reason=(
-        "config/*.yaml use the top key 'hop_monitor:', which rclpy applies to /hop_monitor only: under "
-        "namespace:=truck7 the file is silently ignored and the node runs the built-in reference truck"))),
+    "node_key_file_namespaced",  # the shipped file's '/**/hop_monitor:' applies under any namespace
 ])
 def test_node_starts_with_the_launch_command_line(description, tmp_path, case):
     overrides, truck_id, speed_topic = CASES[case]

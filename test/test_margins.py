@@ -22,16 +22,17 @@ def _random_points(n, seed):
             for _ in range(n)]
 
 
-@pytest.mark.parametrize("full_pitch", [False, True])
-def test_safe_scan_classifies_each_speed_as_the_core_does(full_pitch):
+@pytest.mark.parametrize("full_pitch,speed_kind", [(False, "ground"), (True, "ground"), (False, "wheel"),
+                                                   (True, "wheel")])
+def test_safe_scan_classifies_each_speed_as_the_core_does(full_pitch, speed_kind):
     truck, _ = load_truck()
-    opts = ModelOptions(full_pitch=full_pitch, power_limit_infeasible=False)
+    opts = ModelOptions(full_pitch=full_pitch, power_limit_infeasible=False, speed_kind=speed_kind)
     speeds = np.linspace(8 / 3.6, 15.64, 128)
     clear = np.empty(speeds.size, np.bool_)
     n_clear = 0
     for payload, grade, _, _ in _random_points(150, 1):
         vp = truck.at_payload(payload)
-        safe_scan(vehicle_rows(vp, 1)[0], grade, speeds, full_pitch, cos_table(0.05), clear)
+        safe_scan(vehicle_rows(vp, 1)[0], grade, speeds, full_pitch, speed_kind == "wheel", cos_table(0.05), clear)
         core = prepare(vp, speeds, grade, 0.0, opts).fast_class() == StabilityClass.STABLE
         np.testing.assert_array_equal(clear, core)
         # and the eigenvalue route agrees: clear <=> margin > 0
@@ -47,10 +48,12 @@ def _members(vp, f):
                       iyy_kg_m2=vp.iyy_kg_m2 * f[:, 3], h_m=vp.h_m * f[:, 4])
 
 
-def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
+@pytest.mark.parametrize("speed_kind", ["ground", "wheel"])
+def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot(speed_kind):
     """Same answer as fastclass.worst_zeta over the core's member matrices, whatever member is tried first;
     and within the bisection resolution of the least eigenvalue-route zeta of the set."""
     truck, _ = load_truck()
+    opts = ModelOptions(power_limit_infeasible=False, speed_kind=speed_kind)
     inner = member_multipliers(LEVELS)
     unc = np.array([(*inner[:, j], LEVELS[ih]) for ih in range(3) for j in range(inner.shape[1])])
     n = len(unc)
@@ -58,9 +61,10 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot():
     checked = 0
     for payload, grade, speed, accel in _random_points(60, 2):
         vp = truck.at_payload(payload)
-        p = prepare(_members(vp, unc), speed, grade, accel, OPTS)
+        p = prepare(_members(vp, unc), speed, grade, accel, opts)
         f = np.flatnonzero(p.feasible)
-        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False, pivot,
+        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False,
+                                     speed_kind == "wheel", pivot,
                                      28, code, growing)[0] for pivot in (-1, 0, 121, 242)}
         assert len(results) == 1
         z = results.pop()

@@ -274,3 +274,17 @@ def test_implausible_acceleration_is_clipped_and_reported():
     r = res[-1]
     assert r.values.get("accel_clipped") == "true" and "clipped" in r.message
     assert abs(float(r.values["accel_mps2"])) <= 5.0
+
+
+def test_wheel_based_speed_input_is_evaluated_as_one():
+    """input.speed_kind: wheel -- the monitor's margin is the core's at that wheel-based speed (ground speed
+    V0 (1 - s)), and differs from reading the same number as a ground speed."""
+    truck, params = load_truck(None, {"input.speed_kind": "wheel"})
+    m = Monitor(truck, MonitorSettings.from_params(params))
+    assert m.settings.speed_kind == "wheel" and m.settings.model_options.speed_kind == "wheel"
+    r = drive(m, 2.0, 11.1, -10.0, 227.0)[-1]
+    opts = m.settings.model_options
+    v = evaluate(truck.at_payload(227e3), 11.1, grade_percent_to_rad(-10.0), 0.0, opts)
+    assert_allclose(r.margin, float(v.margin), rtol=1e-9)
+    g = drive(make(), 2.0, 11.1, -10.0, 227.0)[-1]
+    assert abs(g.margin - r.margin) > 1e-6

@@ -56,7 +56,7 @@ def test_outputs_match_the_core(overrides, speed, grade, payload, verdict, level
         modes = h.out["modes"][-1]
         assert modes.layout.dim[1].size == 6 and len(modes.data) == 6 * modes.layout.dim[0].size
         assert modes.data[2] == pytest.approx(float(v.zeta_min), rel=1e-9)  # least damped first
-        assert {s.name for s in h.out["diagnostics"][-1].status} >= {"hop_monitor: input /speed"}
+        assert {s.name for s in h.out["diagnostics"][-1].status} >= {"/hop_monitor: input /speed"}
         assert h.out["robust_margin"][-1].data <= h.out["margin"][-1].data
     finally:
         h.close()
@@ -95,7 +95,7 @@ def test_stale_input_then_recovery(harness):
     assert (stale_at - cycles_before + 1) * 0.05 <= 1.0 + 0.05 + 1e-9  # timeout + one cycle
     assert is_nan(h.out["robust_margin"][-1].data) and is_nan(h.out["max_safe_speed"][-1].data)
     assert h.status().level == bytes([DiagnosticLevel.STALE])
-    assert h.status("hop_monitor: input /grade").level == bytes([DiagnosticLevel.STALE])
+    assert h.status("/hop_monitor: input /grade").level == bytes([DiagnosticLevel.STALE])
     h.run(0.5, 12.0, 0.0, 0.0)
     h.settle()
     assert h.out["verdict"][-1].data == "STABLE" and math.isfinite(h.out["margin"][-1].data)
@@ -114,7 +114,7 @@ def test_bad_payload_rejected_counted_margin_unaffected(harness):
     h.run(1.1, 11.0, -5.0, 100.0)  # past the 1 s diagnostics period
     h.settle()
     assert int(kv(h.status())["payload_rejected"]) >= 3  # (+ duplicates: same value, same receipt stamp)
-    vals = kv(h.status("hop_monitor: input /payload"))
+    vals = kv(h.status("/hop_monitor: input /payload"))
     assert vals["rejected_non_finite"] == "2" and vals["rejected_out_of_range"] == "1"
 
 
@@ -138,7 +138,7 @@ def test_remapped_and_namespaced_topics(harness):
     h.run(1.0, 12.0, 0.0, 0.0)
     h.settle()
     assert h.out["verdict"][-1].data == "STABLE"
-    assert h.status("hop_monitor: input /can/ground_speed") is not None
+    assert h.status("/truck7/hop_monitor: input /can/ground_speed") is not None
 
 
 def test_parameters_refused_with_reason_and_live_ones_apply(harness):

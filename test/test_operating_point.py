@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 
 from hop_monitor.operating_point import (TRACTION_ASYMPTOTE, Feasibility, grade_percent_to_rad,
                                          operating_point)
-from hop_monitor.truck import GRAVITY_MPS2
+from hop_monitor.truck import GRAVITY_MPS2, load_truck
 
 GRADES = np.linspace(-16, 16, 9)
 
@@ -153,3 +153,47 @@ def test_acceleration_raises_rear_load_like_grade(truck):
     W = vp.mass_kg * GRAVITY_MPS2
     assert_allclose(accel.force_rear_n, W * (np.sin(beta_eq) + vp.rho), rtol=1e-12)
     assert accel.load_rear_n > operating_point(vp, 10.0, 0.0).load_rear_n
+
+
+def test_wheel_based_speed_is_the_same_physics_at_the_ground_speed_it_implies():
+    """A wheel-based speed V0 = omega r_r: omega_r0 = V0 / r_r and the truck's ground speed is
+    V0 (1 - s_r0); evaluated there, the ground-speed form gives the same operating point and matrices."""
+    from hop_monitor.dynamics import matrices
+
+    truck, _ = load_truck()
+    vp = truck.at_payload(np.array([0.0, 120e3, 227e3]))
+    V0, beta = 10.0, np.arctan(0.12)
+    wheel = operating_point(vp, V0, beta, 0.3, speed_kind="wheel")
+    np.testing.assert_allclose(wheel.wheel_speed_rad_s, V0 / truck.rolling_radius_rear_m, rtol=1e-15)
+    np.testing.assert_allclose(wheel.speed_mps, V0 * (1 - wheel.slip), rtol=1e-15)
+    assert np.all(wheel.slip > 0) and np.all(wheel.speed_mps < V0)
+    ground = operating_point(vp, wheel.speed_mps, beta, 0.3)
+    for f in ("slip", "wheel_speed_rad_s", "power_w", "load_rear_n", "traction_slope"):
+        np.testing.assert_allclose(getattr(ground, f), getattr(wheel, f), rtol=1e-12, err_msg=f)
+    mw, mg = matrices(vp, wheel), matrices(vp, ground)
+    np.testing.assert_allclose(mw.damping, mg.damping, rtol=1e-12)
+    np.testing.assert_allclose(mw.stiffness, mg.stiffness, rtol=1e-12)
+
+
+def test_wheel_based_power_check_is_f_times_v0_whatever_a_and_h():
+    """With the table speed as wheel speed the power check is P = F_r0 V0 (r_r omega_r0 = V0): it does not
+    depend on the CG position a or height h, which only move the axle loads and so the slip; with a
+    ground speed it does (through 1/(1 - s))."""
+    truck, _ = load_truck()
+    base = truck.at_payload(227e3)
+    a = np.linspace(3.54, 4.13, 5)[:, None]
+    h = np.linspace(2.531, 5.905, 5)[None, :]
+    vp = base.replace(a_m=a, b_m=truck.wheelbase_m - a, h_m=h)
+    V0, beta = 12.0, np.arctan(0.08)
+    wheel = operating_point(vp, V0, beta, speed_kind="wheel")
+    F = wheel.force_rear_n
+    np.testing.assert_allclose(wheel.power_w, F * V0 / base.efficiency, rtol=1e-14)
+    assert np.ptp(wheel.power_w) <= 1e-9 * wheel.power_w.max()
+    ground = operating_point(vp, V0, beta)
+    assert np.ptp(ground.power_w) > 1e-4 * ground.power_w.max()
+
+
+def test_unknown_speed_kind_is_named():
+    truck, _ = load_truck()
+    with pytest.raises(ValueError, match="speed_kind 'gps'"):
+        operating_point(truck.at_payload(0.0), 10.0, 0.0, speed_kind="gps")

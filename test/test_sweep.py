@@ -163,10 +163,13 @@ def test_bad_grid_files(tmp_path, mutate, needle):
     assert needle in str(exc.value) and str(p) in str(exc.value)
 
 
-def test_reference_grid_has_the_published_size():
-    g = load_grid()
+@pytest.mark.parametrize("preset,grade_axis", [("thesis", "grade_deg"), ("physical", "grade_percent")])
+def test_reference_grid_has_the_published_size(preset, grade_axis):
+    from hop_monitor.sweep import preset_grid_path
+    g = load_grid(preset_grid_path(preset))
     assert [sc.n_cases for sc in g.scenarios.values()] == [33_203_125, 33_203_125]
-    assert g.scenarios["full"].axes["a_m"][0] == 3.54 and len(g.scenarios["full"].axes["grade_percent"]) == 17
+    assert g.scenarios["full"].axes["a_m"][0] == 3.54 and len(g.scenarios["full"].axes[grade_axis]) == 17
+    assert load_grid().source == str(preset_grid_path("thesis"))  # the default study is the thesis preset
 
 
 def test_cli_sweep(grid_file, tmp_path):
