@@ -10,14 +10,13 @@ import csv
 import gc
 import json
 from contextlib import contextmanager
-import shutil
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagError, ConfigError
@@ -619,7 +618,7 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
             s = _series(res)
             replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
                           f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",
-                          stage / "report.png")
+                          stage / "report.png", hysteresis=res.settings.hysteresis)
         if results_bag:
             write_results_bag(res, stage / "results_bag", storage, progress=progress)
         (stage / "summary.json").write_text(json.dumps(summ, indent=2))

@@ -25,11 +25,10 @@ from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ra
 from .truck import TruckDescription, VehicleParams
 
 __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
-           "MODE_FIELDS", "STATUS_NAME", "DiagnosticsThrottle", "diagnostic_statuses", "grade_to_rad",
+           "MODE_FIELDS", "DiagnosticsThrottle", "status_name", "diagnostic_statuses", "grade_to_rad",
            "payload_to_kg", "reading_to_si", "format_number"]
 
 INPUTS = ("speed", "grade", "payload")
-STATUS_NAME = "hop_monitor: power hop"
 MODE_FIELDS = ("sigma_per_s", "omega_rad_s", "zeta", "frequency_hz", "passive_zeta", "label")
 BACKWARD_JUMP_S = 0.5  # the clock going back more than this resets filters and hysteresis
 # Standstill band (m/s): below ENTER the truck counts as stopped until it passes EXIT, so a

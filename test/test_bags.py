@@ -306,10 +306,17 @@ def live_node(node_args, topic, msgtype, callback, qos, extra=()):
         yield spin_until
     finally:
         node.send_signal(signal.SIGINT)
-        node.wait(timeout=15)
+        try:
+            node.wait(timeout=15)
+            ignored = False
+        except subprocess.TimeoutExpired:  # never leave a node running; and say so
+            node.kill()
+            node.wait()
+            ignored = True
         ex.shutdown()
         sub.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        assert not ignored, "hop_monitor_node did not exit within 15 s of SIGINT"
 
 
 def play_process(bag, *args):
@@ -318,32 +325,6 @@ def play_process(bag, *args):
 
 
 # ---------------------------------------------------------------- live == offline
-@pytest.mark.ros
-@pytest.mark.slow
-def test_live_node_fed_by_play_gives_the_offline_verdict_sequence():
-    """hop_monitor_node (own process, sim time, worn-tyre truck) fed by `hop-monitor play --rate 10`."""
-    from std_msgs.msg import String
-
-    from hop_monitor.node import VERDICT_QOS
-
-    got: list[str] = []
-    with live_node(["--params-file", str(WORN)], "/hop_monitor/verdict", String, lambda m: got.append(m.data),
-                   VERDICT_QOS) as spin_until:
-        player = play_process(BAGS / "synth/unstable", "--rate", "10")
-        try:
-            spin_until(lambda: player.poll() is not None, 120, "play to finish")
-            assert player.returncode == 0, player.stderr.read().decode()
-            end = time.monotonic() + 1.0
-            spin_until(lambda: time.monotonic() > end, 5, "the last verdicts")
-        finally:
-            if player.poll() is None:
-                player.kill()
-    live = [v for v in rle(got) if v != "STALE"]
-    offline = [v for v in replayed("synth/unstable").verdict_sequence() if v != "STALE"]
-    assert live == offline, (got, offline)
-    assert "UNSTABLE" in live
-
-
 def _runs(times, verdicts, end):
     """(verdict, start, end) runs of a step function given at change times."""
     out = []
@@ -414,6 +395,8 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     off_runs = _runs(list(t_off), v_off, t_end + 0.05)
     live_runs = _runs(list(t_live), [v for _, v in live], t_end + 0.05)
     assert _lasting(live_runs, 1.0) == _lasting(off_runs, 1.0), (live_runs, off_runs)
+    if name.endswith("unstable"):
+        assert "UNSTABLE" in _lasting(live_runs, 1.0)  # the power hop is seen live too
 
 
 @pytest.mark.ros
