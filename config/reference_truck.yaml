@@ -42,7 +42,7 @@
       rubber_constant_n_per_m2: 400000.0
     monitor:
       zeta_sm: 0.05
-      full_pitch_equation: false
+      full_pitch_equation: true
       power_check_includes_slip: true
       use_acceleration: true
       rate_hz: 20.0

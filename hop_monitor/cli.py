@@ -232,8 +232,8 @@ def format_point_table(r: dict[str, Any]) -> str:
         f"  zeta_min       {r['zeta_min']:.4f}   (zeta_SM {r['zeta_sm']:g})",
         f"  margin         {r['margin']:+.4f}",
         f"  least-damped   {r['frequency_hz']:.3f} Hz, growth rate {r['growth_rate_per_s']:+.4f} 1/s",
-        f"  D              {r['D']:.4g}   ({'> 0: undamped stable' if r['D'] > 0 else '<= 0: undamped flutter' if r['D'] == r['D'] else 'n/a'})",
-        f"  H_hat          {r['H_hat']:.4g}   ({'> 0: sufficient for stability' if r['H_hat'] > 0 else 'not sufficient' if r['H_hat'] == r['H_hat'] else 'n/a'})",
+        f"  D              {r['D']:.4g}   ({'> 0: no undamped flutter' if r['D'] > 0 else '<= 0: undamped flutter' if r['D'] == r['D'] else 'n/a'})",
+        f"  H_hat          {r['H_hat']:.4g}   ({'> 0: passes the sufficient test' if r['H_hat'] > 0 else '<= 0: not proven stable' if r['H_hat'] == r['H_hat'] else 'n/a'})",
     ]
     return "\n".join(lines)
 
@@ -346,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="S", help=f"seconds, > 0 and <= {MAX_SYNTH_DURATION_S:g}, at most "
                                       f"{MAX_SYNTH_SAMPLES:,} samples (default: one scenario)")
     sy.add_argument("--overwrite", action="store_true")
-    sy.add_argument("--compress", action="store_true", help="zstd file compression (smaller; ros2 bag reads it)")
+    sy.add_argument("--compress", action="store_true", help="zstd compression as ros2 bag record does it: MCAP zstd chunks (every MCAP reader opens it); sqlite3: rosbag2 file compression (.db3.zstd)")
     sy.set_defaults(func=_cmd_synth)
 
     rp = sub.add_parser("replay", help="run the monitor over a bag: timeline, summary, report PNG, results bag",
@@ -396,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"sim-time speed with --scenario, > 0 and <= {MAX_SPEEDUP:g} (default 5)")
     rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     rc.add_argument("--overwrite", action="store_true")
-    rc.add_argument("--compress", action="store_true", help="zstd file compression")
+    rc.add_argument("--compress", action="store_true", help="MCAP zstd chunk compression (sqlite3: .db3.zstd file compression)")
     rc.set_defaults(func=_cmd_record)
 
     dm = sub.add_parser("demo", help="live node on synthetic telemetry, margins echoed like ros2 topic echo",

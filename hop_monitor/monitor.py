@@ -44,7 +44,7 @@ class MonitorSettings:
     """Monitor and model settings (``monitor.*`` parameters)."""
 
     zeta_sm: float = 0.05
-    full_pitch: bool = False
+    full_pitch: bool = True  # the full pitch equation (docs/model.md eq. 3.8, §7.6): the rigorous form
     power_includes_slip: bool = True
     use_acceleration: bool = True
     input_timeout_s: float = 1.0

@@ -15,7 +15,8 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 __all__ = ["sweep_histograms", "root_locus", "replay_report"]
 
-_LABELS = {"grade_percent": "grade (%)", "speed_kmh": "speed (km/h)", "rolling_resistance": "rolling resistance",
+_LABELS = {"grade_percent": "grade (%)", "grade_deg": "grade (deg)", "speed_kmh": "speed (km/h)",
+           "speed_mph": "speed (mph)", "rolling_resistance": "rolling resistance",
            "h_m": "CG height h (m)", "a_m": "front axle-CG a (m)", "iyy_kg_m2": "I_yy (t m²)",
            "tyre_stiffness_front_n_per_m": "k_tf (kN/m)", "tyre_stiffness_rear_n_per_m": "k_tr (kN/m)",
            "tyre_damping_front_n_s_per_m": "c_tf (kN s/m)", "tyre_damping_rear_n_s_per_m": "c_tr (kN s/m)"}

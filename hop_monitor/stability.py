@@ -53,7 +53,7 @@ class ModelOptions:
     """Model switches and the verdict threshold."""
 
     zeta_sm: float = 0.05
-    full_pitch: bool = False
+    full_pitch: bool = True  # the full pitch equation (docs/model.md eq. 3.8, §7.6): the rigorous form
     power_includes_slip: bool = True
     power_limit_infeasible: bool = True  # study: True; onboard the power check is advisory
     speed_kind: str = "ground"  # the speed given is the ground speed, or the wheel-based omega_r0 r_r (§7.12)
@@ -62,7 +62,8 @@ class ModelOptions:
     def from_params(cls, params: Mapping[str, Any], **changes: Any) -> "ModelOptions":
         opts = cls(zeta_sm=float(params["monitor.zeta_sm"]),
                    full_pitch=bool(params["monitor.full_pitch_equation"]),
-                   power_includes_slip=bool(params["monitor.power_check_includes_slip"]))
+                   power_includes_slip=bool(params["monitor.power_check_includes_slip"]),
+                   speed_kind=str(params.get("input.speed_kind", "ground")))
         return opts if not changes else cls(**{**opts.__dict__, **changes})
 
 

@@ -6,6 +6,11 @@ stiffness/damping (M, C, K are affine in k_f, k_r, c_f, c_r, so these bases
 give every inner case exactly) -> the compiled Routh-Hurwitz classifier
 (``fastclass``) over (I_yy, k_f, k_r, c_f, c_r). Eigenvalues, through the
 core's ``evaluate``, only for the unstable cases and the root-locus sample.
+
+A grid file fixes the study's conventions too (docs/model.md §7.13): grade axis ``grade_deg`` or
+``grade_percent``, speed axis ``speed_mph`` or ``speed_kmh``, a ``model:`` block (speed kind, full pitch,
+power check) and a ``truck:`` block over the params file. Presets: ``thesis`` (config/reference_grid.yaml,
+the default: the source's conventions) and ``physical`` (config/physical_grid.yaml).
 """
 
 from __future__ import annotations

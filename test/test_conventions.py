@@ -383,7 +383,7 @@ def test_fingerprint_covers_units_model_and_truck(tmp_path, truck):
     base = fp("thesis_units", {"speed_kind": "wheel"})
     assert base == fp("thesis_units", {"speed_kind": "wheel"})
     assert base != fp("thesis_units", {"speed_kind": "ground"})
-    assert base != fp("thesis_units", {"speed_kind": "wheel", "full_pitch": True})
+    assert base != fp("thesis_units", {"speed_kind": "wheel", "full_pitch": not ModelOptions().full_pitch})
     assert base != fp("thesis_units", {"speed_kind": "wheel"}, {"power_max_w": 1.0e6})
     # the same numbers in other units are another grid
     doc = copy.deepcopy(SMALL)

@@ -63,7 +63,7 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot(speed_kind):
         vp = truck.at_payload(payload)
         p = prepare(_members(vp, unc), speed, grade, accel, opts)
         f = np.flatnonzero(p.feasible)
-        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, False,
+        results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, opts.full_pitch,
                                      speed_kind == "wheel", pivot,
                                      28, code, growing)[0] for pivot in (-1, 0, 121, 242)}
         assert len(results) == 1

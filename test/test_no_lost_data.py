@@ -335,7 +335,7 @@ def test_failing_replay_leaves_no_complete_looking_outputs(tmp_path):
 
 
 def _grid(tmp_path: Path, speeds: int) -> Path:
-    g = yaml.safe_load((REPO / "config" / "reference_grid.yaml").read_text())
+    g = yaml.safe_load((REPO / "config" / "physical_grid.yaml").read_text())  # the percent / km/h axes
     g["parameters"]["speed_kmh"]["count"] = speeds
     p = tmp_path / f"grid_{speeds}.yaml"
     p.write_text(yaml.safe_dump(g))
@@ -343,7 +343,7 @@ def _grid(tmp_path: Path, speeds: int) -> Path:
 
 
 def _small_grid(tmp_path: Path) -> Path:
-    g = yaml.safe_load((REPO / "config" / "reference_grid.yaml").read_text())
+    g = yaml.safe_load((REPO / "config" / "physical_grid.yaml").read_text())  # the percent / km/h axes
     for k in ("tyre_stiffness_front_n_per_m", "tyre_stiffness_rear_n_per_m", "tyre_damping_front_n_s_per_m",
               "tyre_damping_rear_n_s_per_m", "rolling_resistance", "h_m"):
         g["parameters"][k]["count"] = 2

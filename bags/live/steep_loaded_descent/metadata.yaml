@@ -2,7 +2,7 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 110001890420
+    nanoseconds: 110002947020
   starting_time:
     nanoseconds_since_epoch: 1000000000000
   message_count: 12171
@@ -214,7 +214,7 @@ rosbag2_bagfile_information:
       starting_time:
         nanoseconds_since_epoch: 1000000000000
       duration:
-        nanoseconds: 110001890420
+        nanoseconds: 110002947020
       message_count: 12171
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario steep_loaded_descent"

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 95002280350
+    nanoseconds: 95002445690
   starting_time:
     nanoseconds_since_epoch: 1000000000000
-  message_count: 10505
+  message_count: 10517
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1888
+      message_count: 1891
     - topic_metadata:
         name: /hop_monitor/robust_margin
         type: std_msgs/msg/Float64
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1888
+      message_count: 1891
     - topic_metadata:
         name: /hop_monitor/max_safe_speed
         type: std_msgs/msg/Float64
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1888
+      message_count: 1891
     - topic_metadata:
         name: /hop_monitor/verdict
         type: std_msgs/msg/String
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 1888
+      message_count: 1891
     - topic_metadata:
         name: /diagnostics
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -214,8 +214,8 @@ rosbag2_bagfile_information:
       starting_time:
         nanoseconds_since_epoch: 1000000000000
       duration:
-        nanoseconds: 95002280350
-      message_count: 10505
+        nanoseconds: 95002445690
+      message_count: 10517
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario unstable"
   ros_distro: jazzy
