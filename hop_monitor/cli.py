@@ -441,6 +441,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                           scheduler_timeout_s=args.scheduler_timeout)
     summ = sweep.write_report(res, args.out)
     print(sweep.format_table(summ))
+    print(f"Whole command {time.perf_counter() - _STARTED:.2f} s (classification, eigenvalue details, "
+          "report, plots)")
     print(f"outputs in {args.out}/: counts.json table.txt unstable_cases.csv histograms_unstable.png "
           "histograms_potentially_unstable.png root_locus.png")
     return 0

@@ -848,7 +848,8 @@ def format_table(summ: dict[str, Any]) -> str:
             lines.append(f"  {n}: none")
     lines.append("")
     lines.append("Choices: " + "; ".join(f"{k}: {v}" for k, v in summ["choices"].items()))
-    lines.append(f"Wall time {summ['wall_s']:.2f} s on {summ['workers']} worker(s)")
+    lines.append(f"Classification wall time {summ['wall_s']:.2f} s on {summ['workers']} worker(s) "
+                 "(the chunks; eigenvalue details, outputs and start-up come on top)")
     return "\n".join(lines)
 
 

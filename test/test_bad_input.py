@@ -265,6 +265,8 @@ def test_sweep_caps_workers_to_cores_and_chunks(work):
     used = json.loads((work / "sw_cap" / "counts.json").read_text())["workers"]
     assert 1 <= used <= min(os.cpu_count() or 1, 4)  # 4 chunks in all
     assert f"note: --workers 8: using {used}" in r.stderr and "Traceback" not in r.stderr
+    # honest figures: the classification time and the whole command's time, both printed
+    assert "Classification wall time" in r.stdout and "Whole command" in r.stdout
 
 
 @pytest.mark.parametrize("name,mutate,needles", [

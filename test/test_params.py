@@ -21,6 +21,7 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 def _error(tmp_path, text) -> str:
+    assert text != REF, "the edit did not apply: this check would test nothing"
     with pytest.raises(ConfigError) as exc:
         load_truck(_write(tmp_path, text))
     msg = str(exc.value)
@@ -59,7 +60,7 @@ def test_wrong_type(tmp_path):
     assert "truck.tyres_rear = 'four' has the wrong type" in msg
     msg = _error(tmp_path, REF.replace("tyres_rear: 4", "tyres_rear: 4.5"))
     assert "expected a whole number" in msg
-    msg = _error(tmp_path, REF.replace("full_pitch_equation: false", "full_pitch_equation: 1"))
+    msg = _error(tmp_path, REF.replace("full_pitch_equation: true", "full_pitch_equation: 1"))
     assert "monitor.full_pitch_equation = 1 has the wrong type: expected true or false" in msg
 
 
