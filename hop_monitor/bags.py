@@ -204,7 +204,7 @@ def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str 
         if started:
             _discard_partial(path)
         if isinstance(exc, KeyboardInterrupt):
-            raise KeyboardInterrupt(f"{path}: no bag written") from None
+            raise type(exc)(f"{path}: no bag written") from None  # SIGTERM stays SIGTERM
         raise
     return {"scenario": scenario, "description": SCENARIOS[scenario].description, "seed": seed,
             "storage": storage, "rate_hz": rate_hz, "duration_s": tel.duration_s,
@@ -625,8 +625,8 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
         for name in ("timeline.csv", "report.png", "results_bag", "summary.json"):  # summary.json last
             if (stage / name).exists():
                 (stage / name).replace(out / name)
-    except KeyboardInterrupt:
-        raise KeyboardInterrupt(f"no replay outputs written to {out} (incomplete ones discarded)") from None
+    except KeyboardInterrupt as exc:
+        raise type(exc)(f"no replay outputs written to {out} (incomplete ones discarded)") from None
     finally:
         _clear_partial_dir(stage, files, strict=False)
     return summ

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -257,8 +258,8 @@ def _json_default(x: Any) -> Any:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="hop-monitor", description=(
         "Power-hop stability tools for mining haul trucks: evaluate operating points, run the "
-        "live demo, and analyse telemetry offline. Every command reads the same ROS 2 params "
-        "file as the node (default: the reference 250-ton truck)."),
+        "live demo, and analyse telemetry offline. point, replay and sweep read the same ROS 2 "
+        "params file as the node (--config; default: the reference 250-ton truck)."),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Examples:\n  hop-monitor point --speed-kmh 40 --grade-percent -10 --payload-t 227\n"
                "  hop-monitor point --speed-mps 11 --grade-percent 8 --payload-t 0 --json\n"
@@ -270,8 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Evaluate one operating point: operating point, feasibility checks, "
                                     "every eigenvalue with zeta and Hz, verdict, margin, D and H_hat.",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
-                        epilog="Example: hop-monitor point --speed-kmh 40 --grade-percent 10 --payload-t 227 "
-                               "--set tyre_damping_rear_n_s_per_m=50000")
+                        epilog="Examples:\n  hop-monitor point --speed-kmh 40 --grade-percent -10 --payload-t 227"
+                               "            # loaded descent: POTENTIALLY_UNSTABLE\n"
+                               "  hop-monitor point --speed-kmh 40 --grade-percent -10 --payload-t 227 "
+                               "--set tyre_damping_front_n_s_per_m=50000 --set tyre_damping_rear_n_s_per_m=50000"
+                               "   # better dampers: STABLE")
     speed = pt.add_mutually_exclusive_group(required=True)
     speed.add_argument("--speed-kmh", type=_in_range(0.0, MAX_SPEED_MPS * KMH_PER_MPS, "km/h"), metavar="KMH",
                        help=f"ground speed in km/h, 0 to {MAX_SPEED_MPS * KMH_PER_MPS:g}")
@@ -332,10 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sy = sub.add_parser("synth", help="write a synthetic telemetry bag (MCAP or sqlite3) for a named scenario",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
-                        description="Write /speed (m/s), /grade (%%), /payload (t) as std_msgs/Float64 into a rosbag2 "
+                        description="Write /speed (m/s), /grade (%), /payload (t) as std_msgs/Float64 into a rosbag2 "
                                     "bag (metadata v9, message definitions embedded), reproducibly from --seed.\n\n"
                                     "Scenarios:\n" + "\n".join(f"  {k:22s} {v}" for k, v in _scenarios().items()),
-                        epilog="Example: hop-monitor synth haul_cycle --out bags/haul_cycle --storage sqlite3")
+                        epilog="Example: hop-monitor synth haul_cycle --out my_haul_cycle --storage sqlite3")
     sy.add_argument("scenario", choices=list(_scenarios()), metavar="SCENARIO", help="one of: " + ", ".join(_scenarios()))
     sy.add_argument("--out", type=_out_path("bag"), required=True, metavar="BAG", help="bag directory to create")
     sy.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
@@ -373,9 +377,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=_cmd_replay)
 
     pl = sub.add_parser("play", help="publish a bag live with /clock (like ros2 bag play --clock)",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
                         description="Publish a bag's messages at their recorded pace (x --rate) with /clock from the "
                                     "bag timestamps, so hop_monitor_node with use_sim_time:=true can be fed from a bag.",
-                        epilog="Example: hop-monitor play bags/haul_cycle --rate 10")
+                        epilog="Examples:\n  hop-monitor play bags/synth/haul_cycle --rate 10\n"
+                               "  (feed a namespaced node by remapping its inputs: hop_monitor_node --ros-args "
+                               "-r __ns:=/truck7 -r speed:=/speed -r grade:=/grade -r payload:=/payload)")
     pl.add_argument("bag", metavar="BAG")
     pl.add_argument("--rate", type=_finite, default=1.0, help="playback speed factor (default 1)")
     pl.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
@@ -384,16 +391,22 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=_cmd_play)
 
     rc = sub.add_parser("record", help="record hop_monitor topics into a bag, or record the live demo",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
                         description="Record inputs and outputs (raw CDR) with rosbags. With --scenario, runs "
                                     "hop_monitor_node on the synthetic publisher (sim time) and records one run.",
                         epilog="Examples:\n  hop-monitor record --out live --duration 60\n"
-                               "  hop-monitor record --out bags/live_haul_cycle --scenario haul_cycle")
+                               "  hop-monitor record --out truck7_shift --duration 3600 --namespace truck7\n"
+                               "  hop-monitor record --out live_haul_cycle --scenario haul_cycle")
     rc.add_argument("--out", type=_out_path("bag"), required=True, metavar="BAG")
-    rc.add_argument("--duration", type=_in_range(0.0, None, "s", lo_open=True), default=60.0, metavar="S",
-                    help="wall seconds, > 0 (without --scenario; default 60)")
+    rc.add_argument("--duration", type=_in_range(0.0, 7 * 86400.0, "s", lo_open=True), default=60.0, metavar="S",
+                    help="wall seconds, > 0 and at most a week (without --scenario; default 60; Ctrl-C ends it "
+                         "early with a complete bag)")
     rc.add_argument("--scenario", choices=list(_scenarios()), default=None)
     rc.add_argument("--speedup", type=_in_range(0.0, MAX_SPEEDUP, lo_open=True), default=5.0, metavar="X",
                     help=f"sim-time speed with --scenario, > 0 and <= {MAX_SPEEDUP:g} (default 5)")
+    rc.add_argument("--namespace", default="", metavar="NS",
+                    help="the node's namespace (without --scenario): records NS/speed, NS/grade, NS/payload, "
+                         "NS/hop_monitor/* and /diagnostics")
     rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     rc.add_argument("--overwrite", action="store_true")
     rc.add_argument("--compress", action="store_true", help="MCAP zstd chunk compression (sqlite3: .db3.zstd file compression)")
@@ -468,10 +481,17 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     from .bags import replay, write_replay_outputs
     overrides = dict(parse_override(o) for o in args.set)
     out = args.out or f"replay_{Path(args.bag).name}"
+    bag_dir, out_dir = Path(args.bag).resolve(), Path(out).resolve()
+    if out_dir == bag_dir or bag_dir in out_dir.parents:
+        raise HopMonitorError(f"--out {out}: would write into (or over) the bag being replayed, {args.bag}; "
+                              "choose a directory outside it")
     bar = None
 
     def progress(done: int, total: int) -> None:  # the bar appears once the bag has been read
         nonlocal bar
+        _check_interrupted()
+        if args.no_progress:
+            return
         if bar is None:
             from tqdm import tqdm
             bar = tqdm(total=total, unit="cycle", desc="replay", unit_scale=True)
@@ -480,13 +500,17 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = replay(args.bag, config=args.config, overrides=overrides,
                  topics={"speed": args.speed_topic, "grade": args.grade_topic, "payload": args.payload_topic},
-                 progress=None if args.no_progress else progress, estimator=args.estimator)
+                 progress=progress, estimator=args.estimator)
     wall = time.perf_counter() - t0
     if bar:
         bar.close()
+    _check_interrupted()  # before any output is written
     bars: dict[str, Any] = {}
 
     def out_progress(stage: str, done: int, total: int) -> None:  # one bar per output file
+        _check_interrupted()
+        if args.no_progress:
+            return
         if stage not in bars:
             from tqdm import tqdm
             for b in bars.values():
@@ -495,7 +519,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         bars[stage].n = done
         bars[stage].refresh()
     summ = write_replay_outputs(res, out, results_bag=not args.no_bag, storage=args.storage, plot=not args.no_plot,
-                                progress=None if args.no_progress else out_progress)
+                                progress=out_progress)
     for b in bars.values():
         b.close()
     whole = time.perf_counter() - _STARTED
@@ -506,7 +530,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if summ["worst_margin"]:
         w = summ["worst_margin"]
         print(f"worst margin {w['margin']:+.4f} at t = {w['t_s']:.1f} s ({w['verdict']})")
-    print(f"warning episodes: {summ['warnings_raised']}; verdicts: {' -> '.join(summ['verdict_sequence'])}")
+    seq = summ["verdict_sequence"]
+    shown = " -> ".join(seq[:12]) + (f" -> ... ({len(seq) - 12} more changes; all in summary.json)" if len(seq) > 12 else "")
+    print(f"warning episodes: {summ['warnings_raised']}; verdicts: {shown}")
     print(f"outputs in {out}/: timeline.csv summary.json" + ("" if args.no_plot else " report.png")
           + ("" if args.no_bag else " results_bag/"))
     return 0
@@ -526,10 +552,17 @@ def _cmd_record(args: argparse.Namespace) -> int:
                                 compress=args.compress)
         what = "messages of the live node"
     else:
+        from .ros_tools import DEFAULT_RECORD
+        ns = "/" + args.namespace.strip("/") if args.namespace.strip("/") else ""
+        topics = {(t if t == "/diagnostics" else ns + t): mt for t, mt in DEFAULT_RECORD.items()}
         info = {}
-        record(args.out, duration_s=args.duration, storage=args.storage, overwrite=args.overwrite,
+        record(args.out, duration_s=args.duration, topics=topics, storage=args.storage, overwrite=args.overwrite,
                compress=args.compress, stats=info)
         what = "messages"
+        if not info["messages"]:
+            sys.stderr.write(f"hop-monitor record: warning: nothing was published on {', '.join(topics)} "
+                             f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}; a namespaced node needs "
+                             "--namespace)\n")
     # stopped by Ctrl-C / SIGTERM: the bag is closed and complete up to then (as ros2 bag record), exit 0
     stopped = f"stopped by {info['stopped_by']} after {info['seconds']:.1f} s: " if info["stopped_by"] else ""
     per_topic = ", ".join(f"{t} {n}" for t, n in info["topics"].items() if n)
@@ -540,7 +573,38 @@ def _cmd_record(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .ros_demo import run_demo  # rclpy lives in the ros_* / node modules only
 
+    if args.forever and args.duration is not None:
+        raise HopMonitorError("--forever and --duration exclude each other (--forever runs until Ctrl-C)")
     return run_demo(duration_s=args.duration, forever=args.forever, speedup=args.speedup)
+
+
+_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay")  # record, play and demo handle their own signals
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is, so it unwinds (and cleans up) as Ctrl-C does."""
+
+
+_SIGNALLED: list[int] = []  # signals received: one that landed where Python swallows exceptions (a
+# weakref or GC callback prints "Exception ignored") still ends the command at its next check
+
+
+def _interrupt(signum, frame) -> None:
+    _SIGNALLED.append(signum)
+    _raise_interrupt()
+
+
+def _raise_interrupt() -> None:
+    if _SIGNALLED[-1] == signal.SIGTERM:
+        raise _Terminated("stopped by SIGTERM before it finished")
+    raise KeyboardInterrupt()
+
+
+def _check_interrupted() -> None:
+    """Raise the interrupt now if a signal came and was swallowed (called between stages and from
+    progress callbacks)."""
+    if _SIGNALLED:
+        _raise_interrupt()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -553,6 +617,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:
         sys.stderr.write(f"hop-monitor {args.command}: error: {problem} (see --help)\n")
         return 2
+    if args.command in _OFFLINE_COMMANDS:  # SIGINT and SIGTERM: cleaned up, one line, 130 / 143
+        signal.signal(signal.SIGINT, _interrupt)
+        signal.signal(signal.SIGTERM, _interrupt)
     try:
         rc = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
@@ -577,8 +644,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         tqdm = getattr(sys.modules.get("tqdm"), "tqdm", None)
         for bar in list(getattr(tqdm, "_instances", ())):  # end open progress bars' lines first
             bar.close()
-        sys.stderr.write(f"hop-monitor {args.command}: interrupted: {exc or 'stopped before it finished'}\n")
-        return 130
+        sys.stderr.write(f"hop-monitor {args.command}: interrupted: {str(exc) or 'stopped before it finished'}\n")
+        return 143 if isinstance(exc, _Terminated) else 130
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 import os
+import signal
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -540,6 +541,13 @@ def _load_chunk(path: Path, chunk: tuple[int, int] | None = None) -> dict[str, A
 _WORKER_STATE: dict[str, Any] = {}
 
 
+def _worker_signals() -> None:
+    """A pool worker leaves Ctrl-C to the parent (which cleans up and says what is kept) and dies
+    quietly on the SIGTERM the pool sends when it is terminated (not the parent's own handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _worker_run(task: tuple[str, tuple[int, int]]) -> dict[str, Any]:
     st = _WORKER_STATE
     return chunk_result(st["truck"], st["grid"].scenarios[task[0]], task[1], st["options"])
@@ -644,13 +652,13 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
             _WORKER_STATE.update(truck=truck, grid=grid, options=options)
             ctx = mp.get_context("fork")
             # Ctrl-C reaches the whole process group: workers ignore it, this process stops them (no tracebacks)
-            with ctx.Pool(n_workers, initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+            with ctx.Pool(n_workers, initializer=_worker_signals) as pool:
                 for t, r in zip(todo, pool.imap(_worker_run, todo, chunksize=1)):
                     finish(t, r)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C or (from the CLI) SIGTERM: keep its type
         bar(None)
-        raise KeyboardInterrupt(f"{len(done)} of {len(tasks)} chunks done, kept in {out / 'chunks'}; "
-                                "rerun with --resume to finish (no report written)") from None
+        raise type(exc)(f"{len(done)} of {len(tasks)} chunks done, kept in {out / 'chunks'}; "
+                        "rerun with --resume to finish (no report written)") from None
     bar(None)
     res.wall_s = time.perf_counter() - t0
     for n in names:
@@ -878,8 +886,8 @@ def write_report(res: SweepResult, out_dir: str | Path) -> dict[str, Any]:
         plots.root_locus(res.scenarios, res.options.zeta_sm, stage / "root_locus.png")
         for name in reversed(REPORT_FILES):  # counts.json last
             (stage / name).replace(out / name)
-    except KeyboardInterrupt:
-        raise KeyboardInterrupt(f"no report written to {out}; the chunks are kept (rerun with --resume)") from None
+    except KeyboardInterrupt as exc:
+        raise type(exc)(f"no report written to {out}; the chunks are kept (rerun with --resume)") from None
     finally:
         _clear_stage(stage, strict=False)
     return summ

@@ -9,8 +9,8 @@ Arguments (``ros2 launch hop_monitor hop_monitor.launch.py --show-args``):
 
 use_sim_time goes to the node as ``-p use_sim_time:=...`` (a launch_ros Parameter description),
 not as a parameter dictionary: launch_ros writes a dictionary to a temporary params file holding
-only that one key, and hop_monitor_node validates every ``--params-file`` it is given as a complete
-truck description, so it would refuse such a file.
+only that one key, keyed by the node's full name, which the node would have to layer with the truck
+file; one ``-p`` is simpler and what a user would type.
 """
 
 from launch import LaunchDescription
@@ -27,9 +27,10 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument(
             'params_file', default_value=default_params,
-            description="ROS 2 params YAML for the node (top key 'hop_monitor:' or '/**:'; with a "
-                        "namespace use '/**:', rclpy matches a 'hop_monitor:' section only to "
-                        "/hop_monitor). Default: the installed reference 250-ton truck."),
+            description="ROS 2 params YAML for the node. Its section key must apply to the node's full "
+                        "name: '/**/hop_monitor:' (the shipped files: any namespace), '/truck7/hop_monitor:', "
+                        "or '/**:'; a bare 'hop_monitor:' means /hop_monitor only, and the node refuses a "
+                        "file that does not apply to it. Default: the installed reference 250-ton truck."),
         DeclareLaunchArgument(
             'namespace', default_value='',
             description="Namespace of the node, e.g. truck7 (topics become /truck7/hop_monitor/...). "

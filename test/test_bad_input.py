@@ -314,3 +314,18 @@ def test_mcap_file_instead_of_its_bag_directory(work, command):
     refused(cli(command, str(mcap), *extra, cwd=work), f"{mcap} is an MCAP file: pass its bag directory {work / 'good'}")
     lone = next((work / "lone").glob("*.mcap"))
     refused(cli(command, str(lone), *extra, cwd=work), f"{lone} is an MCAP file, not a rosbag2 bag directory")
+
+
+@pytest.mark.parametrize("out", ["good", "good/outputs"])
+def test_replay_refuses_to_write_into_the_bag_it_replays(work, out):
+    before = sorted(p.name for p in (work / "good").iterdir())
+    refused(cli("replay", "good", "--out", out, "--no-progress", cwd=work), "would write into", "good")
+    assert sorted(p.name for p in (work / "good").iterdir()) == before
+
+
+def test_demo_forever_and_duration_exclude_each_other(work):
+    refused(cli("demo", "--forever", "--duration", "5", cwd=work), "--forever and --duration")
+
+
+def test_record_duration_beyond_a_week_is_refused(work):
+    refused(cli("record", "--out", "r_long", "--duration", "1e300", cwd=work), "--duration", "604800")

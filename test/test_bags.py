@@ -505,3 +505,27 @@ def test_replay_counts_infinite_readings_as_non_finite_like_the_node(tmp_path):
     for name in ("grade", "payload"):
         assert st[name]["rejected_non_finite"] == "3", (name, st[name])
         assert st[name]["rejected_out_of_range"] == "0", (name, st[name])
+
+
+@pytest.mark.ros
+def test_record_namespace_records_a_namespaced_node(tmp_path):
+    """`record --namespace truck7` records /truck7/hop_monitor/* (the default list would miss them all)."""
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-r", "__ns:=/truck7"],
+                            env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = tmp_path / "ns"
+        run = cli("record", "--out", str(out), "--duration", "6", "--namespace", "truck7", timeout=60)
+        assert run.returncode == 0, run.stderr
+    finally:
+        node.send_signal(signal.SIGINT)
+        try:
+            node.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            node.wait()
+    r = Reader(out)
+    r.open()
+    counts = {c.topic: c.msgcount for c in r.connections}
+    r.close()
+    assert counts.get("/truck7/hop_monitor/margin", 0) > 10 and counts.get("/truck7/hop_monitor/verdict", 0) >= 1
+    assert "/hop_monitor/margin" not in counts

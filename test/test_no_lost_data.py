@@ -296,7 +296,8 @@ def _interrupted_line(err: str) -> str:
 
 
 @pytest.mark.slow
-def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path):
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path, sig, code):
     long_bag = tmp_path / "long"
     write_synth(long_bag, "haul_cycle", duration_s=1800)
     out = tmp_path / "out"
@@ -311,7 +312,7 @@ def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path):
     try:
         err.wait_for("timeline.csv:", proc, timeout=120)  # writing its outputs (the timeline first)
         time.sleep(0.3)
-        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C
+        os.killpg(proc.pid, sig)  # Ctrl-C, or a service manager's SIGTERM
         proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
@@ -319,7 +320,7 @@ def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path):
             proc.wait()
     # neither this run's partial outputs nor the earlier run's (they were stale) remain; the user's file does
     assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
-    assert proc.returncode == 130
+    assert proc.returncode == code
     assert "no replay outputs" in _interrupted_line(err.join())
 
 
