@@ -840,10 +840,14 @@ def format_table(summ: dict[str, Any]) -> str:
         lines.append(f"{r:{w}}" + "".join(cells))
     lines.append("")
     lines.append("Criteria over the unstable cases (agreement with the eigenvalue verdict)")
-    for key in ("D <= 0 (undamped flutter predicted)", "H_hat <= 0 (not proven stable)", "D agreement %",
-                "H_hat agreement %"):
-        lines.append(f"  {key:{w + 8}}" + "".join(f"{str(summ['scenarios'][n]['criteria_over_unstable'][key]):>16}"
-                                                  for n in names))
+    crit = ("D <= 0 (undamped flutter predicted)", "H_hat <= 0 (not proven stable)", "D agreement %",
+            "H_hat agreement %")
+    wc = max(len(k) for k in crit) + 2
+    lines.append(f"{'':{wc}}" + "".join(f"{n:>16}" for n in names))
+    for key in crit:
+        cells = [f"{v:,}" if isinstance(v, int) else f"{v:.2f}"
+                 for v in (summ["scenarios"][n]["criteria_over_unstable"][key] for n in names)]
+        lines.append(f"{key:{wc}}" + "".join(f"{c:>16}" for c in cells))
     lines.append("")
     lines.append("Unstable modes")
     for n in names:
