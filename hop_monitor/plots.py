@@ -42,11 +42,18 @@ def _plain_tick(v: float, _pos=None) -> str:
 def sweep_histograms(scenarios: Mapping[str, Mapping[str, Any]], axes_values: Mapping[str, Mapping[str, np.ndarray]],
                      cls: int, title: str, path: str | Path) -> Figure:
     """One panel per parameter: share of the class's cases at each parameter value (sums to 1).
-    Tick labels in the panel's unit as plain numbers (kN/m: 2,250; t m²: 1,125). Returns the Figure."""
+
+    ``axes_values[scenario][parameter]`` are the grid values of that scenario's bars. Tick labels in
+    the panel's unit as plain numbers (kN/m: 2,250; t m²: 1,125): one black row when every scenario
+    has the same values there, else one row per scenario in the scenario's bar colour (I_yy:
+    500 over 2,000 for empty and full). Labels are thinned (every 2nd, 4th, ... value) where they
+    would overlap; every value keeps its tick mark. Returns the Figure."""
+    sc_names = list(scenarios)
     names = list(next(iter(axes_values.values())).keys())
-    fig = Figure(figsize=(18, 7.5), layout="constrained")
+    fig = Figure(figsize=(18, 7.5), dpi=90, layout="constrained")
     axs = fig.subplots(2, 5)
     width = 0.8 / max(len(scenarios), 1)
+    panels = []  # per panel: [(axis, labels), ...], one entry per row of tick labels
     for k, name in enumerate(names):
         ax = axs.flat[k]
         for j, ((colour, _), (sc_name, sc)) in enumerate(zip(_SCENARIO_STYLE, scenarios.items())):
@@ -54,11 +61,26 @@ def sweep_histograms(scenarios: Mapping[str, Mapping[str, Any]], axes_values: Ma
             share = h / h.sum() if h.sum() > 0 else h
             x = np.arange(len(share)) + (j - (len(scenarios) - 1) / 2) * width
             ax.bar(x, share, width=width, color=colour, label=f"{sc_name} ({int(h.sum()):,})")
-        vals = axes_values[next(iter(axes_values))][name] * _SCALE.get(name, 1.0)
-        ax.set_xticks(np.arange(len(vals)))
-        step = max(1, len(vals) // 6)
-        ax.set_xticklabels([_plain_tick(v) if i % step == 0 else "" for i, v in enumerate(vals)], fontsize=9)
-        ax.set_xlabel(_LABELS.get(name, name), fontsize=10)
+        scale = _SCALE.get(name, 1.0)
+        vals = [np.asarray(axes_values[n][name], dtype=float) * scale for n in sc_names]
+        same = all(v.shape == vals[0].shape and np.allclose(v, vals[0], rtol=1e-9, atol=0) for v in vals[1:])
+        colours = ["k"] if same else [c for c, _ in _SCENARIO_STYLE[:len(sc_names)]]
+        rows = []
+        for j, (v, colour) in enumerate(zip(vals[:1] if same else vals, colours)):
+            if j == 0:
+                axis = ax.xaxis
+            else:  # the next scenario's row: a secondary x axis whose labels sit one line lower
+                sec = ax.secondary_xaxis("bottom")
+                sec.set_gid(f"{name}/{sc_names[j]}")
+                sec.spines["bottom"].set_visible(False)
+                below = matplotlib.rcParams["xtick.major.size"] + matplotlib.rcParams["xtick.major.pad"]
+                sec.tick_params(axis="x", length=0, pad=below + j * _ROW_PT)  # no tick mark: pad = its length too
+                axis = sec.xaxis
+            labels = [_plain_tick(t) for t in v]
+            axis.set_ticks(np.arange(len(v)), labels, fontsize=9, color=colour)
+            rows.append((axis, labels))
+        panels.append(rows)
+        ax.set_xlabel(_LABELS.get(name, name), fontsize=10, labelpad=4 + (len(rows) - 1) * _ROW_PT)
         ax.set_ylim(0, 1)
         ax.grid(axis="y", alpha=0.3)
         if k % 5 == 0:
@@ -66,8 +88,37 @@ def sweep_histograms(scenarios: Mapping[str, Mapping[str, Any]], axes_values: Ma
         if k == 0:
             ax.legend(fontsize=9)
     fig.suptitle(title, fontsize=13)
-    fig.savefig(path, dpi=90)
+    _thin_tick_labels(fig, panels)
+    fig.savefig(path, dpi=fig.dpi)
     return fig
+
+
+_ROW_PT = 12.0  # points between the rows of per-scenario tick labels (9 pt text)
+
+
+def _thin_tick_labels(fig: Figure, panels: list, gap_px: float = 4.0) -> None:
+    """Per panel, show every s-th tick label (same s for all its rows), s the smallest step at which no
+    two shown labels of a row come closer than ``gap_px``; a step that divides n - 1 (first and last
+    value shown, and the middle one of a symmetric grid) is preferred when at most twice as coarse.
+
+    One layout pass measures the labels while all are shown. Hiding labels only shrinks the panels'
+    margins, so the layout that savefig redoes can only widen the tick spacing: no re-check is needed."""
+    fig.draw_without_rendering()
+    for rows in panels:
+        # (left, right) of each label; the secondary axes share the panel's x mapping
+        extents = [[(b.x0, b.x1) for b in (t.get_window_extent() for t in axis.get_ticklabels())]
+                   for axis, _ in rows]
+        n = min(len(e) for e in extents)
+
+        def fits(s: int) -> bool:
+            return all(e[i + s][0] - e[i][1] >= gap_px for e in extents for i in range(0, n - s, s))
+
+        if n < 2 or fits(1):
+            continue
+        best = next((s for s in range(2, n) if fits(s)), n)
+        step = next((d for d in range(best, 2 * best) if d < n and (n - 1) % d == 0 and fits(d)), best)
+        for axis, labels in rows:
+            axis.set_ticklabels([t if i % step == 0 else "" for i, t in enumerate(labels)])
 
 
 def root_locus(scenarios: Mapping[str, Mapping[str, Any]], zeta_sm: float, path: str | Path) -> Figure:
@@ -100,12 +151,15 @@ def root_locus(scenarios: Mapping[str, Mapping[str, Any]], zeta_sm: float, path:
             wmax = max(wmax, float(np.nanmax(s[sel].imag)))
             smax = max(smax, float(np.nanmax(x)))
     fmax = wmax * 1.05 / (2 * np.pi)
-    f = np.linspace(0, fmax, 200)
+    # dense near f = 0 too, so that the ζ lines and the wedge's edge stay smooth on the symlog σ axis
+    f = np.unique(np.concatenate([np.linspace(0, fmax, 200), np.geomspace(fmax * 1e-4, fmax, 200)]))
     xmin = min(ax.get_xlim()[0], -1.0)
     xmax = max(smax * 1.6, 2 * _ZOOM_LINTHRESH)
     for a in (ax, zoom):
+        # the warning wedge: between the ζ_SM line σ = −ζ_SM/√(1−ζ_SM²)·ω and σ = 0, nothing left of it
         edge = -zeta_sm / np.sqrt(1 - zeta_sm ** 2) * 2 * np.pi * f
-        a.fill_betweenx(f, edge, 0, color="gold", alpha=0.15, lw=0, label=f"0 < ζ < ζ_SM: potentially unstable")
+        a.fill_betweenx(f, edge, 0, color="gold", alpha=0.15, lw=0, label="0 < ζ < ζ_SM: potentially unstable",
+                        gid="warning_wedge")
         a.axvspan(0, xmax * 10, color="tab:red", alpha=0.1, lw=0, label="σ > 0: unstable")
         for z, style in ((zeta_sm, "--"), (zeta_sm / 2, ":")):
             a.plot(-z / np.sqrt(1 - z * z) * 2 * np.pi * f, f, "k" + style, lw=1,

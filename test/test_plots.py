@@ -9,7 +9,7 @@ from matplotlib.collections import PathCollection
 from matplotlib.colors import to_rgb
 from matplotlib.transforms import Bbox
 
-from hop_monitor.plots import _plain_tick, replay_report, root_locus, sweep_histograms
+from hop_monitor.plots import _LABELS, _SCALE, _plain_tick, replay_report, root_locus, sweep_histograms
 
 ZETA_SM = 0.05
 
@@ -206,3 +206,101 @@ def test_histogram_scenarios_have_distinct_colours(histograms):
                                          (56.3, "56.3"), (-0.1, "−0.1")])
 def test_plain_tick(value, text):
     assert _plain_tick(value) == text
+
+
+# ------------------------------------------- histograms whose scenarios have different grid values
+def _differing_axes():
+    """The thesis grid's shape: grade in degrees (17 values, whose labels crowd), a_m and I_yy per
+    loading, and (to exercise thinning of the coloured rows) k_tf with 9 values per scenario."""
+    same = {"grade_deg": np.linspace(-9.1, 9.1, 17), "speed_mph": np.linspace(5, 35, 5),
+            "rolling_resistance": np.linspace(0.01, 0.05, 5), "h_m": np.linspace(2.531, 5.905, 5),
+            "tyre_stiffness_rear_n_per_m": np.linspace(1e6, 6e6, 5),
+            "tyre_damping_front_n_s_per_m": np.linspace(5e3, 5.5e4, 5),
+            "tyre_damping_rear_n_s_per_m": np.linspace(5e3, 5.5e4, 5)}
+    empty = dict(same, a_m=np.linspace(2.95, 3.186, 5), iyy_kg_m2=np.linspace(5e5, 3e6, 5),
+                 tyre_stiffness_front_n_per_m=np.linspace(1e6, 6e6, 9))
+    full = dict(same, a_m=np.linspace(3.54, 4.13, 5), iyy_kg_m2=np.linspace(2e6, 8e6, 5),
+                tyre_stiffness_front_n_per_m=np.linspace(2.5e6, 1.45e7, 9))
+    return {"empty": empty, "full": full}
+
+
+@pytest.fixture(scope="module")
+def histograms_differing(tmp_path_factory):
+    axes = _differing_axes()
+    rng = np.random.default_rng(2)
+    sc = {n: {"hist": {k: rng.integers(0, 50, (4, v.size)) for k, v in a.items()}} for n, a in axes.items()}
+    path = tmp_path_factory.mktemp("hist") / "hist_differing.png"
+    fig = sweep_histograms(sc, axes, 2, "Unstable cases per parameter value", path)
+    return fig, draw(fig), axes
+
+
+def _tick_rows(ax):
+    """Every row of x tick labels under a histogram panel: its own axis and its secondary axes."""
+    return [ax.get_xticklabels()] + [c.get_xticklabels() for c in ax.child_axes]
+
+
+def test_every_histogram_tick_label_is_its_scenarios_grid_value(histograms_differing):
+    fig, _, axes = histograms_differing
+    by_label = {_LABELS.get(name, name): name for name in next(iter(axes.values()))}
+    panels = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert len(panels) == len(by_label)
+    for ax in panels:
+        name = by_label[ax.get_xlabel()]
+        bar_colour = {c.get_label().split(" (")[0]: to_rgb(c.patches[0].get_facecolor()) for c in ax.containers}
+        described = set()
+        for row in _tick_rows(ax):
+            shown = [t for t in row if t.get_text()]
+            assert len(shown) >= 2, (name, "a row shows at least two values")
+            for t in shown:
+                colour = to_rgb(t.get_color())
+                # a black label describes every scenario; a coloured one the scenario with that bar colour
+                who = list(axes) if colour == (0, 0, 0) else [n for n, c in bar_colour.items() if c == colour]
+                assert who, (name, t.get_text(), colour)
+                i = t.get_position()[0]
+                assert float(i).is_integer()
+                for n in who:
+                    expected = _plain_tick(axes[n][name][int(i)] * _SCALE.get(name, 1.0))
+                    assert t.get_text() == expected, (name, n, t.get_text(), expected)
+                described |= set(who)
+        assert described == set(axes), (name, "every scenario's values are labelled")
+    # the defect: I_yy and a labelled with the empty scenario's values only
+    iyy = next(ax for ax in panels if by_label[ax.get_xlabel()] == "iyy_kg_m2")
+    texts = {t.get_text() for row in _tick_rows(iyy) for t in row}
+    assert {"500", "3,000", "2,000", "8,000"} <= texts
+    a = next(ax for ax in panels if by_label[ax.get_xlabel()] == "a_m")
+    assert {"2.95", "3.19", "3.54", "4.13"} <= {t.get_text() for row in _tick_rows(a) for t in row}
+
+
+@pytest.mark.parametrize("which", ["histograms", "histograms_differing"])
+def test_histogram_tick_labels_do_not_overlap(which, request):
+    fig, r = request.getfixturevalue(which)[:2]
+    for ax in fig.axes:
+        if not ax.get_xlabel():
+            continue
+        boxes = [(t.get_text(), t.get_window_extent(r)) for row in _tick_rows(ax) for t in row if t.get_text()]
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                assert not overlap(boxes[i][1], boxes[j][1]), (ax.get_xlabel(), boxes[i][0], boxes[j][0])
+        xlabel = ax.xaxis.label.get_window_extent(r)
+        for text, box in boxes:
+            assert not overlap(xlabel, box), (ax.get_xlabel(), text)
+    grade = next(ax for ax in fig.axes if ax.get_xlabel().startswith("grade"))
+    shown = [t.get_text() for t in grade.get_xticklabels() if t.get_text()]
+    assert len(shown) >= 5 and "0" in shown, shown  # thinned, not emptied: ends and the middle stay
+
+
+def test_zoom_panel_shades_exactly_the_warning_wedge(locus):
+    fig, _, _ = locus
+    k = ZETA_SM / np.sqrt(1 - ZETA_SM ** 2)
+    for ax in fig.axes[:2]:
+        wedge = [c for c in ax.collections if c.get_gid() == "warning_wedge"]
+        assert len(wedge) == 1
+        path = wedge[0].get_paths()[0]
+        shown = wedge[0].get_transform().transform_path(path)  # as drawn (symlog in the zoom panel)
+        for f in (0.02, 0.3, 1.0, 1.5, 2.5):
+            line = -k * 2 * np.pi * f  # σ of the ζ_SM line at this frequency
+            inside, left = (0.95 * line, f), (max(1.3 * line, -0.98), f)
+            assert path.contains_point(inside) and not path.contains_point(left), (ax.get_xscale(), f)
+            assert not path.contains_point((0.005, f)), "σ > 0 is the unstable band, not the wedge"
+            assert shown.contains_point(ax.transData.transform(inside))
+            assert not shown.contains_point(ax.transData.transform(left)), (ax.get_xscale(), f)
