@@ -30,6 +30,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
@@ -209,6 +210,7 @@ class HopMonitorNode(Node):
         self._clock_sub = None
         self._clock_seen = time.monotonic()  # steady time of the last /clock (or of the start of the wait)
         self._clock_missing_since: float | None = None  # steady time the warning went out, None: not missing
+        self._clock_outputs_stale = False  # the watchdog has published verdict STALE and NaN margins
         self._clock_watchdog = self.create_timer(CLOCK_WATCHDOG_PERIOD_S, self._check_clock,
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -327,10 +329,31 @@ class HopMonitorNode(Node):
         if self._clock_missing_since is not None:
             self._clock_missing_since = None
             self.get_logger().info("/clock received again")
+        self._clock_back()
+
+    def _clock_back(self) -> None:
+        """Cycles run again: the next one publishes its diagnostics at once (replacing the no-/clock STALE
+        status); its verdict differs from the watchdog's STALE in _last_verdict, so it is republished."""
+        if self._clock_outputs_stale:
+            self._clock_outputs_stale = False
+            self._diag_throttle = DiagnosticsThrottle()
+
+    def _publish_clock_stale(self) -> None:
+        """No /clock: no cycle can replace the last outputs, so say STALE instead of holding them: the latched
+        verdict STALE (if it is not already) and NaN margins and max_safe_speed, once per outage."""
+        if self._clock_outputs_stale:
+            return
+        self._clock_outputs_stale = True
+        if self._last_verdict != "STALE":
+            self.pub_verdict.publish(String(data="STALE"))
+            self._last_verdict = "STALE"
+        for pub in (self.pub_margin, self.pub_robust, self.pub_safe):
+            pub.publish(Float64(data=math.nan))
 
     def _check_clock(self) -> None:
         """Steady-clock timer: with use_sim_time and no /clock for CLOCK_TIMEOUT_S wall seconds the cycle
-        timer (on the ROS clock) cannot fire; publish a STALE status saying so and warn, not fall silent."""
+        timer (on the ROS clock) cannot fire; publish a STALE status saying so every period, the verdict STALE
+        and NaN margins once, and warn, rather than fall silent with the last verdict latched."""
         sim = self.get_parameter("use_sim_time").value is True
         now = time.monotonic()
         first, self._clock_checked = not getattr(self, "_clock_checked", False), True
@@ -339,6 +362,7 @@ class HopMonitorNode(Node):
                 self.destroy_subscription(self._clock_sub)
                 self._clock_sub = None
             self._clock_missing_since = None
+            self._clock_back()  # on wall time the cycle timer runs: nothing else to do
             return
         if self._clock_sub is None:  # our own view of /clock: rclpy's TimeSource does not say when one came
             self._clock_sub = self.create_subscription(ClockMsg, "/clock", self._on_clock_msg, CLOCK_QOS)
@@ -349,8 +373,9 @@ class HopMonitorNode(Node):
             return
         text = f"no /clock received for {quiet:.0f} s (use_sim_time is true)"
         if self._clock_missing_since is None:
-            self.get_logger().warning(f"{text}: no verdict cycles run until /clock arrives")
+            self.get_logger().warning(f"{text}: no verdict cycles run until /clock arrives; verdict STALE")
             self._clock_missing_since = -math.inf
+            self._publish_clock_stale()
         if now - self._clock_missing_since < max(self.monitor.settings.diagnostics_period_s, CLOCK_WATCHDOG_PERIOD_S):
             return
         self._clock_missing_since = now
@@ -391,10 +416,12 @@ def spin_until_signal(node: Node, executor: SingleThreadedExecutor, stop: Callab
         executor.spin_once(timeout_sec=0.1)
 
 
-USAGE = """usage: hop_monitor_node [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]
+USAGE = """usage: hop_monitor_node [-h] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r FROM:=TO] ...]
 
 Power-hop monitor node (node name hop_monitor). Subscribes to speed (m/s), grade (%), payload (t);
 publishes ~/margin, ~/robust_margin, ~/verdict (latched), ~/modes, ~/max_safe_speed, /diagnostics.
+Every argument but -h/--help is a ROS argument and goes after --ros-args; anything else (a params
+file or -p before --ros-args, after a closing --, a stray word) is refused with exit 2.
 The params files together must describe the whole truck (every truck.* field; monitor.* and
 input.* may be omitted); without one the reference 250-ton truck of config/reference_truck.yaml
 is monitored. Several --params-file are layered as rcl layers them: a later file's value replaces
@@ -416,6 +443,37 @@ Parameters (NAME, range, live or read-only):
 """
 
 
+# how to give, after --ros-args, what was given before it
+_ROS_FORM = {"--params-file": "--params-file FILE", "-p": "-p NAME:=VALUE", "--param": "-p NAME:=VALUE",
+             "-r": "-r FROM:=TO", "--remap": "-r FROM:=TO", "--log-level": "--log-level LEVEL",
+             "-e": "-e ENCLAVE", "--enclave": "-e ENCLAVE"}
+
+
+def non_ros_args(args: Sequence[str]) -> list[str]:
+    """The arguments after the program name that are not ROS arguments (outside ``--ros-args ... --``), as
+    rcl splits them (rclpy.utilities.remove_ros_args); if rcl refuses the ROS arguments themselves, the same
+    split by the ``--ros-args`` / ``--`` markers (rclpy.init then says what is wrong with them)."""
+    try:
+        return list(remove_ros_args(list(args)))[1:]
+    except Exception:  # noqa: BLE001 -- malformed ROS arguments, an unreadable params file: reported later
+        out, inside = [], False
+        for a in args[1:]:
+            if a == "--ros-args":
+                inside = True
+            elif inside and a == "--":
+                inside = False
+            elif not inside:
+                out.append(a)
+        return out
+
+
+def unexpected_argument_error(arg: str) -> str:
+    """One line for an argument the node does not take (it takes none outside --ros-args but -h/--help)."""
+    form = _ROS_FORM.get(arg.split("=", 1)[0], "--params-file FILE -p NAME:=VALUE -r FROM:=TO")
+    return (f"hop_monitor_node: error: unexpected argument '{arg}' (ROS arguments go after --ros-args: "
+            f"hop_monitor_node --ros-args {form})")
+
+
 def params_files(args: Sequence[str]) -> list[str]:
     """The --params-file arguments of a ROS command line (inside --ros-args), in order."""
     return ros_params_files(args)
@@ -424,11 +482,15 @@ def params_files(args: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: ``hop_monitor_node [--ros-args --params-file F -p name:=value -r from:=to]``."""
     args = list(sys.argv if argv is None else argv)
-    if any(a in ("-h", "--help") for a in args[1:]) and "--ros-args" not in args:
+    own = non_ros_args(args)
+    if any(a in ("-h", "--help") for a in own):
         sys.stdout.write(USAGE + "\n".join(f"  {p.name:40s} {p.range_text():28s} "
                                             f"{'live' if not p.read_only else 'read-only':9s} {p.description}"
                                             for p in ALL_PARAMS) + "\n")
         return 0
+    if own:  # a forgotten --ros-args, a typo, a stray word: refused, not silently left unused
+        sys.stderr.write(unexpected_argument_error(own[0]) + "\n")
+        return 2
     # readable, well-formed params files (one line if not); which sections apply, and their values, the
     # node checks once it knows its fully qualified name (remaps: -r __ns:=..., -r __node:=...)
     try:

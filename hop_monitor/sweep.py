@@ -845,7 +845,7 @@ def format_table(summ: dict[str, Any]) -> str:
     wc = max(len(k) for k in crit) + 2
     lines.append(f"{'':{wc}}" + "".join(f"{n:>16}" for n in names))
     for key in crit:
-        cells = [f"{v:,}" if isinstance(v, int) else f"{v:.2f}"
+        cells = [f"{v:,}" if isinstance(v, int) else "n/a" if v is None else f"{v:.2f}"  # n/a: no unstable case
                  for v in (summ["scenarios"][n]["criteria_over_unstable"][key] for n in names)]
         lines.append(f"{key:{wc}}" + "".join(f"{c:>16}" for c in cells))
     lines.append("")

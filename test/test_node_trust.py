@@ -339,3 +339,101 @@ def test_infinite_readings_are_non_finite_on_every_input_path(harness):
     assert (grade["rejected_non_finite"], grade["rejected_out_of_range"]) == ("2", "0")
     assert (payload["rejected_non_finite"], payload["rejected_out_of_range"]) == ("1", "1")
     assert speed["rejected_non_finite"] == "1"
+
+
+# ----------------------------------------------------------------------------- D: sim time stops mid-run
+@pytest.mark.ros
+def test_sim_time_clock_stopping_mid_run_turns_the_outputs_stale_then_recovers(harness):
+    """The player stops (no more /clock, no inputs): the cycle timer cannot fire, so the latched verdict would
+    hold its last value. The wall-clock watchdog publishes the verdict STALE (latched) and NaN margins, once;
+    when /clock comes back the cycles resume and the verdict follows the monitor again."""
+    h = harness
+    h.run(1.2, 12.0, 0.0, 0.0)
+    h.settle()
+    assert h.out["verdict"][-1].data == "STABLE" and math.isfinite(h.out["margin"][-1].data)
+    cycles = h.node.monitor.cycles
+    n = {k: len(v) for k, v in h.out.items()}
+
+    def no_clock_statuses():
+        return [st for arr in h.out["diagnostics"][n["diagnostics"]:] for st in arr.status
+                if st.name == "/hop_monitor: power hop" and "no /clock received" in st.message]
+
+    def stale_everywhere():
+        return (len(h.out["verdict"]) > n["verdict"] and h.out["verdict"][-1].data == "STALE"
+                and all(len(h.out[k]) > n[k] and math.isnan(h.out[k][-1].data)
+                        for k in ("margin", "robust_margin", "max_safe_speed")))
+    # the watchdog notices after 3 wall seconds (checked every 0.5 s); a loaded machine may be slower
+    h.wait_for(stale_everywhere, timeout=30, what="verdict STALE and NaN margins without /clock")
+    h.wait_for(lambda: len(no_clock_statuses()) >= 2, timeout=30, what="two no-/clock statuses")
+    h.spin(0.3)
+    assert h.node.monitor.cycles == cycles  # no cycle ran: the watchdog published these
+    assert no_clock_statuses()[-1].level == bytes([DiagnosticLevel.STALE])
+    # once, not every watchdog period
+    assert [m.data for m in h.out["verdict"][n["verdict"]:]] == ["STALE"]
+    for k in ("margin", "robust_margin", "max_safe_speed"):
+        assert len(h.out[k]) == n[k] + 1 and math.isnan(h.out[k][-1].data), k
+    # /clock and inputs come back: normal cycles, and the verdict follows the monitor (republished)
+    n_margin, cycles = len(h.out["margin"]), h.node.monitor.cycles
+    h.run(0.5, 12.0, 0.0, 0.0)
+    h.wait_for(lambda: len(h.out["margin"]) >= n_margin + h.node.monitor.cycles - cycles, timeout=10,
+               what="the resumed cycles' margins")
+    h.spin(0.05)
+    assert h.out["verdict"][-1].data == "STABLE" and math.isfinite(h.out["margin"][-1].data)
+    assert math.isfinite(h.out["max_safe_speed"][-1].data)
+    st = h.status()  # the no-/clock STALE status is replaced at once, not a diagnostics period later
+    assert st.level == bytes([DiagnosticLevel.OK]) and "/clock" not in st.message, st
+
+
+# ----------------------------------------------------------------------------- F: the node's command line
+def _run_node_cli(*args: str, timeout: float = 60.0) -> tuple[int | None, str, list[str]]:
+    """``hop_monitor_node ARGS`` in its own process: (exit code, stdout, stderr lines). A node that starts
+    running instead of exiting is stopped at once (SIGINT, then kill) and reported with exit code None."""
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", *args], env=dict(os.environ),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    lines: list[str] = []
+    out: list[str] = []
+    readers = [threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True),
+               threading.Thread(target=lambda: out.append(proc.stdout.read()), daemon=True)]
+    for r in readers:
+        r.start()
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None and time.monotonic() < deadline and not any("monitoring truck" in ln for ln in lines):
+        time.sleep(0.05)
+    rc = proc.poll()
+    if rc is None:  # it runs: never leave it running
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    for r in readers:
+        r.join(timeout=5)
+    return rc, "".join(out), lines
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("args,named,hint", [
+    (["--params-file", "config/worn_tyres_truck.yaml"], "--params-file", "--ros-args --params-file FILE"),
+    (["-p", "monitor.zeta_sm:=0.2"], "-p", "--ros-args -p NAME:=VALUE"),
+    (["--bogus"], "--bogus", "--ros-args"),
+    (["config/worn_tyres_truck.yaml"], "config/worn_tyres_truck.yaml", "--ros-args"),
+    (["--ros-args", "-p", "monitor.zeta_sm:=0.2", "--", "stray"], "stray", "--ros-args"),
+])
+def test_arguments_outside_ros_args_are_refused_not_ignored(args, named, hint):
+    """A forgotten --ros-args used to leave the params file, -p, a typo or a stray word silently unused while
+    the node monitored the reference truck: now one line naming the argument, exit 2, no node."""
+    rc, _, lines = _run_node_cli(*args)
+    err = [ln for ln in lines if ln.strip()]
+    assert rc == 2, (rc, lines)
+    assert len(err) == 1, err
+    assert err[0].startswith(f"hop_monitor_node: error: unexpected argument '{named}' "), err
+    assert "ROS arguments go after --ros-args" in err[0] and hint in err[0], err
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("args", [["--help"], ["-h"], ["--help", "--ros-args", "-p", "monitor.zeta_sm:=0.2"]])
+def test_help_still_works(args):
+    rc, out, lines = _run_node_cli(*args)
+    assert rc == 0 and out.startswith("usage: hop_monitor_node"), (rc, out[:200], lines)
+    assert "monitor.zeta_sm" in out
