@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from .errors import BagError, ConfigError
 from .estimator import BACKENDS
+from .staging import clear_stage
 from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
                       diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si)
 from .operating_point import grade_percent_to_rad
@@ -635,18 +636,5 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
 def _clear_partial_dir(stage: Path, files: tuple[str, ...], strict: bool) -> None:
     """Remove ``write_replay_outputs``' staging directory: the named files, their ``.partial`` temporaries and
     a results_bag/ (finished or not); with ``strict``, anything else in it is refused (BagError)."""
-    if not (stage.exists() or stage.is_symlink()):
-        return
-    if stage.is_dir() and not stage.is_symlink():
-        for p in stage.iterdir():
-            if p.name == "results_bag" and p.is_dir() and not p.is_symlink():
-                _remove_bag(p) if _not_our_bag(p) is None else _discard_partial(p)
-            elif (p.is_file() or p.is_symlink()) and (p.name in files or p.name in {f".{f}.partial" for f in files}):
-                p.unlink()
-        try:
-            stage.rmdir()
-            return
-        except OSError:
-            pass
-    if strict:
-        raise BagError(f"{stage}: holds files hop-monitor did not write there; remove it or use another --out")
+    clear_stage(stage, files, strict=strict, error=BagError, directories={
+        "results_bag": lambda p: _remove_bag(p) if _not_our_bag(p) is None else _discard_partial(p)})

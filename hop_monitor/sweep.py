@@ -36,6 +36,7 @@ from .fastclass import classify_one, cos_table
 from .operating_point import MIN_SPEED_MPS, SPEED_KINDS, Feasibility, grade_percent_to_rad, operating_point
 from .params import TRUCK_PARAMS, default_config_path, validate_value
 from .stability import ModelOptions, StabilityClass, evaluate
+from .staging import clear_stage
 from .truck import TruckDescription, VehicleParams, load_truck
 
 __all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "Grid", "Scenario",
@@ -916,20 +917,7 @@ def _remove_report(out: Path) -> None:
 def _clear_stage(stage: Path, strict: bool) -> None:
     """Remove write_report's staging directory (only report files and their ``.partial`` temporaries in it);
     with ``strict``, anything else in it is refused (ConfigError)."""
-    if not (stage.exists() or stage.is_symlink()):
-        return
-    if stage.is_dir() and not stage.is_symlink():
-        ours = set(REPORT_FILES) | {f".{n}.partial" for n in REPORT_FILES}
-        for p in stage.iterdir():
-            if p.name in ours and (p.is_file() or p.is_symlink()):
-                p.unlink()
-        try:
-            stage.rmdir()
-            return
-        except OSError:
-            pass
-    if strict:
-        raise ConfigError(f"{stage}: holds files hop-monitor did not write there; remove it or use another --out")
+    clear_stage(stage, REPORT_FILES, strict=strict, error=ConfigError)
 
 
 def _write_unstable_csv(res: SweepResult, path: Path) -> None:
