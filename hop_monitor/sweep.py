@@ -861,8 +861,13 @@ def format_table(summ: dict[str, Any]) -> str:
             lines.append(f"  {n}: none")
     lines.append("")
     lines.append("Choices: " + "; ".join(f"{k}: {v}" for k, v in summ["choices"].items()))
-    lines.append(f"Classification wall time {summ['wall_s']:.2f} s on {summ['workers']} worker(s) "
-                 "(the chunks; eigenvalue details, outputs and start-up come on top)")
+    reused = summ.get("chunks_reused", 0)
+    if reused and not summ.get("chunks_recomputed", 0):
+        lines.append(f"Classification: all {reused:,} chunks reused from the earlier run (--resume); none classified now")
+    else:
+        lines.append(f"Classification wall time {summ['wall_s']:.2f} s on {summ['workers']} worker(s) "
+                     "(the chunks; eigenvalue details, outputs and start-up come on top)"
+                     + (f"; {reused:,} chunks reused" if reused else ""))
     return "\n".join(lines)
 
 
