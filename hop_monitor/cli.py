@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import HopMonitorError
 from .operating_point import Feasibility, grade_percent_to_rad
-from .params import parse_override
+from .params import ESTIMATOR_BACKENDS, parse_override
 from .stability import ModelOptions, evaluate
 from .truck import load_truck
 
@@ -367,7 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     for k in ("speed", "grade", "payload"):
         rp.add_argument(f"--{k}-topic", default=f"/{k}", metavar="TOPIC", help=f"{k} topic (default /{k})")
-    rp.add_argument("--estimator", choices=("compiled", "filterpy"), default="compiled",
+    rp.add_argument("--estimator", choices=ESTIMATOR_BACKENDS, default="compiled",
                     help="input filters' backend: compiled (default, fast) or filterpy (the node's default; "
                          "same estimates to rounding, ~30x slower)")
     rp.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="results bag storage")
@@ -477,7 +477,6 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    import time
     from .bags import replay, write_replay_outputs
     overrides = dict(parse_override(o) for o in args.set)
     out = args.out or f"replay_{Path(args.bag).name}"

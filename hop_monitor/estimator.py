@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .params import ESTIMATOR_BACKENDS
+
 __all__ = ["FilterConfig", "InputFilter", "FilterpyInputFilter", "BACKENDS", "make_filter", "Sample", "SPEED",
            "GRADE", "PAYLOAD", "REJECT_REASONS", "run_filters", "feed_and_sample", "SAMPLE_FIELDS", "COUNT_FIELDS"]
 
@@ -427,6 +429,7 @@ class FilterpyInputFilter(InputFilter):
 
 
 BACKENDS = {"compiled": InputFilter, "filterpy": FilterpyInputFilter}
+assert set(BACKENDS) == set(ESTIMATOR_BACKENDS), "estimator.backend's choices (params.py) and the implementations"
 
 
 def make_filter(cfg: FilterConfig, backend: str, *, hi: float | None = None) -> InputFilter:

@@ -92,9 +92,6 @@ def _coerce_numbers(changes: list[Parameter]) -> list[Parameter]:
     return [_as_declared_type(p) for p in changes]
 
 
-_si = reading_to_si  # monitor.reading_to_si: NaN/inf stay non-finite, finite stays finite
-
-
 def _cli_param_names(args: Sequence[str]) -> set[str]:
     """Names set with ``-p NAME:=VALUE`` / ``--param NAME:=VALUE`` inside ``--ros-args``."""
     out, inside = set(), False
@@ -186,9 +183,9 @@ class HopMonitorNode(Node):
             self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **_sensor_qos())
         grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
         self.create_subscription(Float64, "grade", lambda m: self._feed_now(
-            "grade", _si(grade_to_rad, m.data, grade_unit)), **_sensor_qos())
+            "grade", reading_to_si(grade_to_rad, m.data, grade_unit)), **_sensor_qos())
         self.create_subscription(Float64, "payload", lambda m: self._feed_now(
-            "payload", _si(payload_to_kg, m.data, payload_unit)), **_sensor_qos())
+            "payload", reading_to_si(payload_to_kg, m.data, payload_unit)), **_sensor_qos())
 
         # ---- outputs
         self.pub_margin = self.create_publisher(Float64, "~/margin", OUTPUT_QOS)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .params import SPEED_KINDS
 from .truck import GRAVITY_MPS2, VehicleParams
 
 __all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad", "ground_and_wheel_speed",
@@ -123,7 +124,6 @@ class OperatingPoint:
         return self.speed_mps.shape
 
 
-SPEED_KINDS = ("ground", "wheel")
 
 
 def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike,

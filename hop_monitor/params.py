@@ -41,6 +41,8 @@ __all__ = [
     "MONITOR_PARAMS",
     "INPUT_PARAMS",
     "ESTIMATOR_PARAMS",
+    "SPEED_KINDS",
+    "ESTIMATOR_BACKENDS",
     "ALL_PARAMS",
     "NODE_NAME",
     "default_config_path",
@@ -163,6 +165,10 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
               default=3, read_only=False),
 )
 
+# The choices of two settings that code elsewhere switches on (operating_point, estimator, cli), declared here.
+SPEED_KINDS = ("ground", "wheel")  # input.speed_kind / a grid's model.speed_kind (docs/model.md §7.12)
+ESTIMATOR_BACKENDS = ("filterpy", "compiled")  # estimator.backend (estimator.BACKENDS implements them)
+
 # How inputs are read (node and replay alike).
 INPUT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("input.speed_type", str, "message type on 'speed': std_msgs/Float64 (m/s), nav_msgs/Odometry "
@@ -174,7 +180,7 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
               choices=("tonnes", "kg")),
     ParamSpec("input.speed_kind", str, "what 'speed' measures: ground (GPS, odometry: the truck's speed over "
               "the road) or wheel (a driven-wheel speed omega r, which exceeds the ground speed by the slip)",
-              default="ground", choices=("ground", "wheel")),
+              default="ground", choices=SPEED_KINDS),
 )
 
 # How the inputs are estimated. The node runs filterpy (the design's Kalman filters); the offline
@@ -182,7 +188,7 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
 ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("estimator.backend", str, "Kalman filter implementation of the input filters: filterpy "
               "(filterpy.kalman.KalmanFilter) or compiled (the same equations, numba)", default="filterpy",
-              choices=("filterpy", "compiled")),
+              choices=ESTIMATOR_BACKENDS),
 )
 
 ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS + ESTIMATOR_PARAMS

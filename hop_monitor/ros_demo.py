@@ -53,14 +53,19 @@ def spawn_node(*ros_args: str) -> subprocess.Popen:
                              *ros_args], env=dict(os.environ))
 
 
-def stop_node(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-    """SIGINT (the node publishes its final STALE and exits), SIGKILL if it does not."""
+def stop_node(proc: subprocess.Popen, timeout_s: float = 10.0) -> bool:
+    """SIGINT (the node publishes its final STALE and exits), SIGKILL if it does not: never left running.
+    True if it exited on SIGINT (or had already exited), False if it had to be killed."""
+    if proc.poll() is not None:
+        return True
     proc.send_signal(signal.SIGINT)
     try:
         proc.wait(timeout=timeout_s)
+        return True
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
+        return False
 
 
 def time_msg(t_s: float) -> Time:

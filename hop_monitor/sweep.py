@@ -649,7 +649,6 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
         elif todo:
             _warm_kernel()
             import multiprocessing as mp
-            import signal
             _WORKER_STATE.update(truck=truck, grid=grid, options=options)
             ctx = mp.get_context("fork")
             # Ctrl-C reaches the whole process group: workers ignore it, this process stops them (no tracebacks)

@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Reader
 
 from hop_monitor.bags import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
 from hop_monitor.errors import BagError
+from hop_monitor.ros_demo import stop_node
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / "bags"
@@ -305,18 +306,11 @@ def live_node(node_args, topic, msgtype, callback, qos, extra=()):
         spin_until(lambda: sub.count_publishers(topic) > 0, 30, "the node to start")
         yield spin_until
     finally:
-        node.send_signal(signal.SIGINT)
-        try:
-            node.wait(timeout=15)
-            ignored = False
-        except subprocess.TimeoutExpired:  # never leave a node running; and say so
-            node.kill()
-            node.wait()
-            ignored = True
+        exited = stop_node(node, timeout_s=15)  # never leave a node running; and say so
         ex.shutdown()
         sub.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        assert not ignored, "hop_monitor_node did not exit within 15 s of SIGINT"
+        assert exited, "hop_monitor_node did not exit within 15 s of SIGINT"
 
 
 def play_process(bag, *args):
@@ -517,12 +511,7 @@ def test_record_namespace_records_a_namespaced_node(tmp_path):
         run = cli("record", "--out", str(out), "--duration", "6", "--namespace", "truck7", timeout=60)
         assert run.returncode == 0, run.stderr
     finally:
-        node.send_signal(signal.SIGINT)
-        try:
-            node.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node.wait()
+        stop_node(node, timeout_s=15)
     r = Reader(out)
     r.open()
     counts = {c.topic: c.msgcount for c in r.connections}

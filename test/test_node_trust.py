@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
+from hop_monitor.ros_demo import stop_node
 from hop_monitor.stability import DiagnosticLevel
 
 REPO = Path(__file__).resolve().parents[1]
@@ -306,9 +307,7 @@ def test_sim_time_without_clock_says_so_and_recovers():
                        feed=tick)
         assert proc.poll() is None
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            proc.wait(timeout=15)
+        stop_node(proc, timeout_s=15)
         lis.close()
 
 
@@ -401,12 +400,7 @@ def _run_node_cli(*args: str, timeout: float = 60.0) -> tuple[int | None, str, l
         time.sleep(0.05)
     rc = proc.poll()
     if rc is None:  # it runs: never leave it running
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_node(proc, timeout_s=15)
     for r in readers:
         r.join(timeout=5)
     return rc, "".join(out), lines

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -21,6 +20,7 @@ import pytest
 import yaml
 
 from hop_monitor.errors import ConfigError
+from hop_monitor.ros_demo import stop_node
 from hop_monitor import params as P  # attributes looked up per test: each test fails on its own
 
 REPO = Path(__file__).resolve().parents[1]
@@ -158,13 +158,7 @@ def running_node(*ros_args: str, want: str = "monitoring truck", timeout: float 
             time.sleep(0.05)
         yield proc, lines
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_node(proc, timeout_s=20)
         reader.join(timeout=5)
 
 
