@@ -386,7 +386,11 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     agree = sum(a == b for a, b in both) / len(both)
     # coverage: at 20x on a loaded 2-core machine the live node may lag into STALE for a while
     assert len(both) > 0.5 * len(v_off) and agree >= 0.97, (agree, len(both), len(v_off))
-    off_runs = _runs(list(t_off), v_off, t_end + 0.05)
+    # the sequences are compared from the live node's first fresh verdict on: on a loaded machine it may
+    # still be discovering the player's topics while the bag's first seconds go by (it is STALE then)
+    t_fresh = next((t for t, v in live if v != "STALE"), t_end)
+    keep = t_off >= t_fresh
+    off_runs = _runs(list(t_off[keep]), [v for v, k in zip(v_off, keep) if k], t_end + 0.05)
     live_runs = _runs(list(t_live), [v for _, v in live], t_end + 0.05)
     assert _lasting(live_runs, 1.0) == _lasting(off_runs, 1.0), (live_runs, off_runs)
     if name.endswith("unstable"):
