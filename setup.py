@@ -27,7 +27,7 @@ setup(
     tests_require=["pytest", "hypothesis", "mcap", "mcap-ros2-support"],
     entry_points={
         "console_scripts": [
-            "hop_monitor_node = hop_monitor.node:main",
+            "hop_monitor_node = hop_monitor.ros.node:main",
             "hop-monitor = hop_monitor.cli:main",
         ],
     },

@@ -32,8 +32,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from hop_monitor.node import OUTPUT_QOS, HopMonitorNode  # noqa: E402
-from hop_monitor.stability import evaluate  # noqa: E402
+from hop_monitor.ros.node import OUTPUT_QOS, HopMonitorNode  # noqa: E402
+from hop_monitor.model.stability import evaluate  # noqa: E402
 
 
 def pct(x, q):
@@ -48,7 +48,7 @@ def cycle_times(n: int, levels: int, backend: str = "filterpy") -> np.ndarray:
                                                              Parameter("estimator.backend", value=backend)])
     assert node.monitor.settings.estimator_backend == backend
     mon = node.monitor
-    gc.freeze()  # as hop_monitor.node.main() does after start-up
+    gc.freeze()  # as hop_monitor.ros.node.main() does after start-up
     out = np.empty(n)
     rng = np.random.default_rng(0)
     try:
@@ -68,7 +68,7 @@ def cycle_times(n: int, levels: int, backend: str = "filterpy") -> np.ndarray:
 
 
 def latency(steps: int, rate_hz: float) -> np.ndarray:
-    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p",
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-p",
                              f"monitor.rate_hz:={rate_hz}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -133,7 +133,7 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=10_000)
     ap.add_argument("--latency-steps", type=int, default=40)
     args = ap.parse_args()
-    from hop_monitor.truck import default_truck
+    from hop_monitor.model.truck import default_truck
     vp = default_truck().at_payload(227e3)
     evaluate(vp, 11.0, -0.1)
     base = []

@@ -27,9 +27,9 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from hop_monitor.bags import read_inputs, replay, write_replay_outputs, write_synth  # noqa: E402
-from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings  # noqa: E402
-from hop_monitor.truck import load_truck  # noqa: E402
+from hop_monitor.bags.replay import read_inputs, replay, write_replay_outputs, write_synth  # noqa: E402
+from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings  # noqa: E402
+from hop_monitor.model.truck import load_truck  # noqa: E402
 
 
 def timed(fn, repeat: int) -> tuple[float, float, object]:

@@ -34,7 +34,7 @@ def publisher() -> int:
     from rclpy.qos import qos_profile_sensor_data
     from std_msgs.msg import Float64
 
-    from hop_monitor.scenarios import generate
+    from hop_monitor.bags.scenarios import generate
     rclpy.init()
     node = rclpy.create_node("soak_publisher")
     pubs = {k: node.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
@@ -70,7 +70,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.publisher:
         return publisher()
-    from hop_monitor.node import HopMonitorNode
+    from hop_monitor.ros.node import HopMonitorNode
     rclpy.init()
     node = HopMonitorNode()
     import gc

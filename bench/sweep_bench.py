@@ -1,7 +1,7 @@
 """Benchmark: the study's fast path against eigenvalues, side by side in one run.
 
 On one fixed sample of reference-grid cases (the same M, C, K for every route):
-  (a) fast path: compiled Routh-Hurwitz classifier (hop_monitor.fastclass)
+  (a) fast path: compiled Routh-Hurwitz classifier (hop_monitor.model.routh)
   (b) batched numpy eigenvalues of the 5-state matrices (np.linalg.eigvals on (n, 5, 5))
   (c) a plain per-case loop (np.linalg.eigvals one matrix at a time)
 then the wall time of the full reference study (2 x 33,203,125 cases) under each preset, side by side:
@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from hop_monitor.dynamics import state_matrix
-from hop_monitor.fastclass import classify_batch
-from hop_monitor.stability import classify, evaluate
-from hop_monitor.sweep import PRESETS, load_grid, preset_grid_path, run_sweep, scenario_params
-from hop_monitor.truck import load_truck
+from hop_monitor.model.dynamics import state_matrix
+from hop_monitor.model.routh import classify_batch
+from hop_monitor.model.stability import classify, evaluate
+from hop_monitor.study.sweep import PRESETS, load_grid, preset_grid_path, run_sweep, scenario_params
+from hop_monitor.model.truck import load_truck
 
 
 def best_of(fn, repeat=3):
@@ -62,7 +62,7 @@ def main() -> int:
     ok = np.concatenate([p.stability_class for p in parts]) != 3
     md, C, K = md[ok], C[ok], K[ok]
     n = len(md)
-    from hop_monitor.dynamics import Matrices
+    from hop_monitor.model.dynamics import Matrices
     A = state_matrix(Matrices(md, C, K))
     classify_batch(md[:10], C[:10], K[:10], 0.05)  # compile / load cache outside the timing
 

@@ -20,10 +20,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import HopMonitorError
-from .operating_point import Feasibility, grade_percent_to_rad
-from .params import ESTIMATOR_BACKENDS, parse_override
-from .stability import ModelOptions, evaluate
-from .truck import load_truck
+from .model.operating_point import Feasibility, grade_percent_to_rad
+from .model.params import ESTIMATOR_BACKENDS, parse_override
+from .model.stability import ModelOptions, evaluate
+from .model.truck import load_truck
 
 _STARTED = time.perf_counter()  # the command's start, for the whole-command time it prints
 
@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from . import sweep
+    from .study import sweep
 
     truck, params = load_truck(args.config)
     grid_path = args.grid if args.grid is not None else sweep.preset_grid_path(args.preset or "thesis")
@@ -462,12 +462,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _scenarios() -> dict[str, str]:
-    from .scenarios import describe
+    from .bags.scenarios import describe
     return describe()
 
 
 def _cmd_synth(args: argparse.Namespace) -> int:
-    from .bags import write_synth
+    from .bags.replay import write_synth
     info = write_synth(args.out, args.scenario, seed=args.seed, storage=args.storage, rate_hz=args.rate_hz,
                        duration_s=args.duration, overwrite=args.overwrite, compress=args.compress)
     print(f"wrote {args.out} ({args.storage}): {info['description']}; {info['duration_s']:.0f} s at "
@@ -477,7 +477,7 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from .bags import replay, write_replay_outputs
+    from .bags.replay import replay, write_replay_outputs
     overrides = dict(parse_override(o) for o in args.set)
     out = args.out or f"replay_{Path(args.bag).name}"
     bag_dir, out_dir = Path(args.bag).resolve(), Path(out).resolve()
@@ -538,20 +538,20 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
-    from .ros_tools import play
+    from .ros.play_record import play
     return play(args.bag, rate=args.rate, topics=args.topics, clock=not args.no_clock, loop=args.loop)
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
-    from .ros_tools import record, record_live_demo
+    from .ros.play_record import record, record_live_demo
     if args.scenario:
-        from .scenarios import SCENARIOS
+        from .bags.scenarios import SCENARIOS
         info = record_live_demo(args.out, scenario=args.scenario, speedup=args.speedup, storage=args.storage,
                                 overrides=dict(SCENARIOS[args.scenario].overrides), overwrite=args.overwrite,
                                 compress=args.compress)
         what = "messages of the live node"
     else:
-        from .ros_tools import DEFAULT_RECORD
+        from .ros.play_record import DEFAULT_RECORD
         ns = "/" + args.namespace.strip("/") if args.namespace.strip("/") else ""
         topics = {(t if t == "/diagnostics" else ns + t): mt for t, mt in DEFAULT_RECORD.items()}
         info = {}
@@ -570,7 +570,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .ros_demo import run_demo  # rclpy lives in the ros_* / node modules only
+    from .ros.demo import run_demo  # rclpy lives in the ros_* / node modules only
 
     if args.forever and args.duration is not None:
         raise HopMonitorError("--forever and --duration exclude each other (--forever runs until Ctrl-C)")

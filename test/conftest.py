@@ -12,7 +12,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
 
-from hop_monitor.truck import TruckDescription, default_truck  # noqa: E402
+from hop_monitor.model.truck import TruckDescription, default_truck  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -18,8 +18,8 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, String
 
-from hop_monitor.node import OUTPUT_QOS, VERDICT_QOS, HopMonitorNode
-from hop_monitor.ros_demo import time_msg
+from hop_monitor.ros.node import OUTPUT_QOS, VERDICT_QOS, HopMonitorNode
+from hop_monitor.ros.demo import time_msg
 
 DT = 0.05
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hop_monitor.params import default_config_path
+from hop_monitor.model.params import default_config_path
 
 REF = default_config_path().read_text()
 BAG = Path(__file__).resolve().parents[1] / "bags" / "synth" / "steep_loaded_descent"
@@ -30,7 +30,7 @@ COMMANDS = {
                          str(Path(f).parent / "out")],
     "sweep": lambda f: ["-m", "hop_monitor.cli", "sweep", "--config", f, "--no-progress", "--out",
                         str(Path(f).parent / "sw")],
-    "node": lambda f: ["-m", "hop_monitor.node", "--ros-args", "--params-file", f],
+    "node": lambda f: ["-m", "hop_monitor.ros.node", "--ros-args", "--params-file", f],
 }
 
 

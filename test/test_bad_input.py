@@ -90,7 +90,7 @@ def refused(r: Run, *needles: str) -> str:
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     """A scratch directory with a regular file, a tiny grid, a small good bag and some broken bags."""
-    from hop_monitor.bags import write_synth
+    from hop_monitor.bags.replay import write_synth
 
     d = tmp_path_factory.mktemp("bad_input")
     (d / "afile").write_text("not a directory\n")
@@ -161,7 +161,7 @@ def test_live_commands_refuse_before_starting_ros(work, tmp_path, args, needle):
 def test_run_demo_refuses_a_frozen_clock(work):
     """The library entry point too (sim time at 0x never reaches the end of the cycle)."""
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.Popen([sys.executable, "-c", "from hop_monitor.ros_demo import run_demo; run_demo(speedup=0.0)"],
+    proc = subprocess.Popen([sys.executable, "-c", "from hop_monitor.ros.demo import run_demo; run_demo(speedup=0.0)"],
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=work,
                             start_new_session=True)
     try:

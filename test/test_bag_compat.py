@@ -22,8 +22,8 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from hop_monitor.bag_format import dump_yaml
-from hop_monitor.bags import TYPESTORE, latched_qos, open_writer, replay, write_replay_outputs, write_synth
+from hop_monitor.bags.format import dump_yaml
+from hop_monitor.bags.replay import TYPESTORE, latched_qos, open_writer, replay, write_replay_outputs, write_synth
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.parent.relative_to(REPO / "bags").as_posix() for p in (REPO / "bags").glob("*/*/metadata.yaml"))

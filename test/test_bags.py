@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from hop_monitor.bags import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
+from hop_monitor.bags.replay import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
 from hop_monitor.errors import BagError
-from hop_monitor.ros_demo import stop_node
+from hop_monitor.ros.demo import stop_node
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / "bags"
@@ -59,9 +59,9 @@ def rle(seq):
 
 def _node_style(name: str, estimator: str = "compiled"):
     """The bag fed the way the node feeds its monitor: feed per message, step per tick."""
-    from hop_monitor.bags import read_inputs
-    from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
-    from hop_monitor.truck import load_truck
+    from hop_monitor.bags.replay import read_inputs
+    from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings
+    from hop_monitor.model.truck import load_truck
 
     truck, params = load_truck(SHIPPED[name])
     msgs, _ = read_inputs(BAGS / name, params)
@@ -286,7 +286,7 @@ def live_node(node_args, topic, msgtype, callback, qos, extra=()):
     until a condition). Tears everything down."""
     import rclpy
 
-    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-p", "use_sim_time:=true",
                              *node_args], env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -353,7 +353,7 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from hop_monitor.node import VERDICT_QOS
+    from hop_monitor.ros.node import VERDICT_QOS
 
     clock = [0.0]
     changes: list[tuple[float, str]] = []
@@ -456,7 +456,7 @@ def test_looped_play_resets_the_live_node(tmp_path):
     """`play --loop` sends /clock back at every loop: the node resets filters and hysteresis each time."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from hop_monitor.node import OUTPUT_QOS
+    from hop_monitor.ros.node import OUTPUT_QOS
 
     bag = tmp_path / "short"
     write_synth(bag, "steep_loaded_descent", duration_s=8)
@@ -508,7 +508,7 @@ def test_replay_counts_infinite_readings_as_non_finite_like_the_node(tmp_path):
 @pytest.mark.ros
 def test_record_namespace_records_a_namespaced_node(tmp_path):
     """`record --namespace truck7` records /truck7/hop_monitor/* (the default list would miss them all)."""
-    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-r", "__ns:=/truck7"],
+    node = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-r", "__ns:=/truck7"],
                             env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         out = tmp_path / "ns"

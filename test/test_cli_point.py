@@ -9,8 +9,8 @@ import sys
 import pytest
 
 from hop_monitor.cli import main
-from hop_monitor.operating_point import grade_percent_to_rad
-from hop_monitor.stability import evaluate
+from hop_monitor.model.operating_point import grade_percent_to_rad
+from hop_monitor.model.stability import evaluate
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

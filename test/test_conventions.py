@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 import yaml
 
-from hop_monitor.dynamics import matrices
+from hop_monitor.model.dynamics import matrices
 from hop_monitor.errors import ConfigError
-from hop_monitor.operating_point import Feasibility, operating_point
-from hop_monitor.stability import ModelOptions
-from hop_monitor.sweep import (GRID_SCHEMA, _chunk_path, choices, chunk_operating_points, chunk_result,
+from hop_monitor.model.operating_point import Feasibility, operating_point
+from hop_monitor.model.stability import ModelOptions
+from hop_monitor.study.sweep import (GRID_SCHEMA, _chunk_path, choices, chunk_operating_points, chunk_result,
                                cross_check, load_grid, preset_grid_path, run_sweep, scenario_params)
-from hop_monitor.truck import GRAVITY_MPS2
+from hop_monitor.model.truck import GRAVITY_MPS2
 
 PUBLISHED = {"empty": {"power": 5_390_625, "lift": 0, "traction": 0},
              "full": {"power": 11_171_875, "lift": 0, "traction": 0}}

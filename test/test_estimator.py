@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hop_monitor.estimator import GRADE, PAYLOAD, SPEED, InputFilter
+from hop_monitor.monitor.estimator import GRADE, PAYLOAD, SPEED, InputFilter
 
 
 def feed(f: InputFilter, t, z):
@@ -146,7 +146,7 @@ def test_compiled_filter_follows_filterpy(cfg):
 
 def test_replay_pass_is_the_per_message_filter_to_the_bit():
     """run_filters (offline) and feed/sample per message (node) execute the same compiled code."""
-    from hop_monitor.estimator import COUNT_FIELDS, SAMPLE_FIELDS, STATE_SIZE, run_filters
+    from hop_monitor.monitor.estimator import COUNT_FIELDS, SAMPLE_FIELDS, STATE_SIZE, run_filters
 
     rng = np.random.default_rng(5)
     cfgs = [SPEED, GRADE, PAYLOAD]
@@ -185,7 +185,7 @@ def test_replay_pass_is_the_per_message_filter_to_the_bit():
 def test_filterpy_backend_follows_the_reference_and_runs_on_filterpy(cfg):
     from filterpy.kalman import KalmanFilter
 
-    from hop_monitor.estimator import FilterpyInputFilter
+    from hop_monitor.monitor.estimator import FilterpyInputFilter
 
     rng = np.random.default_rng(3)
     t = np.cumsum(rng.uniform(0.01, 0.1, 400))
@@ -225,7 +225,7 @@ def _messy(cfg, rng, n=3000):
 def test_filterpy_and_compiled_backends_reject_the_same_and_agree(cfg):
     """Both backends screen with the same functions: every return code and counter equal, every
     estimate within rounding, through NaN/inf, outliers, duplicates, out-of-order stamps, a step, a gap."""
-    from hop_monitor.estimator import make_filter
+    from hop_monitor.monitor.estimator import make_filter
 
     rng = np.random.default_rng(11)
     t, z = _messy(cfg, rng)
@@ -249,7 +249,7 @@ def test_filterpy_and_compiled_backends_reject_the_same_and_agree(cfg):
 
 
 def test_unknown_backend_is_named():
-    from hop_monitor.estimator import make_filter
+    from hop_monitor.monitor.estimator import make_filter
 
     with pytest.raises(ValueError, match="unknown estimator backend 'kalman'"):
         make_filter(SPEED, "kalman")

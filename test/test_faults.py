@@ -17,9 +17,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64
 
-from hop_monitor.node import OUTPUT_QOS
-from hop_monitor.ros_demo import time_msg
-from hop_monitor.stability import DiagnosticLevel
+from hop_monitor.ros.node import OUTPUT_QOS
+from hop_monitor.ros.demo import time_msg
+from hop_monitor.model.stability import DiagnosticLevel
 from ros_harness import Harness, kv
 
 pytestmark = pytest.mark.ros
@@ -132,7 +132,7 @@ def test_burst_of_2000_messages_per_second(harness):
 
 # ---------------------------------------------------------------- real processes
 def _start_node(*extra):
-    return subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", *extra], env=dict(os.environ),
+    return subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", *extra], env=dict(os.environ),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 

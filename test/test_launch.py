@@ -305,7 +305,7 @@ CASES = {
 
 def _run_node(cmd: list[str], want: str, timeout: float = 60.0) -> tuple[int, str]:
     """Start hop_monitor_node with cmd; stop it (SIGINT) once `want` is logged; (rc, stderr)."""
-    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", *cmd], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", *cmd], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=REPO)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
@@ -361,7 +361,7 @@ def test_use_sim_time_reaches_the_node_as_a_bool(description, tmp_path, value, e
 def test_a_parameter_dict_would_be_refused_by_the_node(tmp_path):
     """Why the launch file must not pass use_sim_time as a dict: the file launch_ros writes for it."""
     from hop_monitor.errors import ConfigError
-    from hop_monitor.params import load_params_file
+    from hop_monitor.model.params import load_params_file
     for fqn in ("/hop_monitor", "/truck7/hop_monitor"):
         f = tmp_path / "launch_params.yaml"
         f.write_text(yaml.dump({fqn: {"ros__parameters": {"use_sim_time": True}}}))

@@ -1,4 +1,4 @@
-"""The core never imports rclpy: every non-node module imports with rclpy blocked."""
+"""The core never imports rclpy: every module outside hop_monitor.ros imports with rclpy blocked."""
 
 from __future__ import annotations
 
@@ -10,13 +10,16 @@ import hop_monitor
 
 
 def _core_modules() -> list[str]:
-    names = [m.name for m in pkgutil.iter_modules(hop_monitor.__path__)]
-    return [f"hop_monitor.{n}" for n in names if not (n.startswith("node") or n.startswith("ros"))]
+    """Every module outside ``hop_monitor.ros`` (the one package that may import rclpy)."""
+    names = [m.name for m in pkgutil.walk_packages(hop_monitor.__path__, "hop_monitor.")]
+    return [n for n in names if not (n == "hop_monitor.ros" or n.startswith("hop_monitor.ros."))]
 
 
 def test_core_modules_import_without_rclpy():
     mods = _core_modules()
-    assert {"hop_monitor.stability", "hop_monitor.operating_point", "hop_monitor.cli"} <= set(mods)
+    assert {"hop_monitor.model.stability", "hop_monitor.monitor.pipeline", "hop_monitor.bags.replay",
+            "hop_monitor.study.sweep", "hop_monitor.cli"} <= set(mods)
+    assert not any(m.startswith("hop_monitor.ros") for m in mods)
     code = ("import sys\nfor m in ('rclpy', 'rclpy.node', 'std_msgs', 'std_msgs.msg', 'diagnostic_msgs'):\n"
             "    sys.modules[m] = None\n"
             + "".join(f"import {m}\n" for m in mods)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from hop_monitor.fastclass import cos_table, worst_zeta
-from hop_monitor.margins import member_multipliers, robust_worst_zeta, safe_scan, vehicle_rows
-from hop_monitor.stability import ModelOptions, StabilityClass, finish, prepare
-from hop_monitor.truck import load_truck
+from hop_monitor.model.routh import cos_table, worst_zeta
+from hop_monitor.model.margins import member_multipliers, robust_worst_zeta, safe_scan, vehicle_rows
+from hop_monitor.model.stability import ModelOptions, StabilityClass, finish, prepare
+from hop_monitor.model.truck import load_truck
 
 OPTS = ModelOptions(power_limit_infeasible=False)
 LEVELS = np.linspace(0.85, 1.15, 3)
@@ -50,7 +50,7 @@ def _members(vp, f):
 
 @pytest.mark.parametrize("speed_kind", ["ground", "wheel"])
 def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot(speed_kind):
-    """Same answer as fastclass.worst_zeta over the core's member matrices, whatever member is tried first;
+    """Same answer as routh.worst_zeta over the core's member matrices, whatever member is tried first;
     and within the bisection resolution of the least eigenvalue-route zeta of the set."""
     truck, _ = load_truck()
     opts = ModelOptions(power_limit_infeasible=False, speed_kind=speed_kind)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hop_monitor.monitor import Hysteresis, Monitor, MonitorSettings
-from hop_monitor.operating_point import grade_percent_to_rad
-from hop_monitor.stability import DiagnosticLevel, StabilityClass as SC, evaluate
-from hop_monitor.truck import load_truck
+from hop_monitor.monitor.pipeline import Hysteresis, Monitor, MonitorSettings
+from hop_monitor.model.operating_point import grade_percent_to_rad
+from hop_monitor.model.stability import DiagnosticLevel, StabilityClass as SC, evaluate
+from hop_monitor.model.truck import load_truck
 
 DT = 0.05
 UNSTABLE_TRUCK = {"truck.tyre_damping_front_n_s_per_m": 5000.0, "truck.tyre_damping_rear_n_s_per_m": 5000.0,

@@ -11,11 +11,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 
-from hop_monitor.monitor import MonitorSettings
-from hop_monitor.node import VERDICT_QOS
-from hop_monitor.operating_point import grade_percent_to_rad
-from hop_monitor.stability import DiagnosticLevel, evaluate
-from hop_monitor.truck import load_truck
+from hop_monitor.monitor.pipeline import MonitorSettings
+from hop_monitor.ros.node import VERDICT_QOS
+from hop_monitor.model.operating_point import grade_percent_to_rad
+from hop_monitor.model.stability import DiagnosticLevel, evaluate
+from hop_monitor.model.truck import load_truck
 from ros_harness import Harness, is_nan, kv
 
 pytestmark = pytest.mark.ros
@@ -197,7 +197,7 @@ def test_input_qos_override_is_applied():
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from hop_monitor.node import HopMonitorNode
+    from hop_monitor.ros.node import HopMonitorNode
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -233,7 +233,7 @@ def test_odometry_speed_degrees_and_kg_inputs(harness):
     """Other input types and units give the margin of the same operating point in default units."""
     from nav_msgs.msg import Odometry
 
-    from hop_monitor.ros_demo import time_msg
+    from hop_monitor.ros.demo import time_msg
     h = harness
     pub = h.drv.create_publisher(Odometry, "/speed", qos_profile_sensor_data)
     h.wait_for(lambda: pub.get_subscription_count() > 0, what="odometry subscription")

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hop_monitor.monitor import INPUTS, Monitor, MonitorSettings
-from hop_monitor.ros_demo import stop_node
-from hop_monitor.stability import DiagnosticLevel
+from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings
+from hop_monitor.ros.demo import stop_node
+from hop_monitor.model.stability import DiagnosticLevel
 
 REPO = Path(__file__).resolve().parents[1]
 DT = 0.05
@@ -126,7 +126,7 @@ def test_recent_window_restarts_after_the_clock_goes_back(truck):
 def test_results_bag_statuses_carry_the_offline_node_name(tmp_path):
     from rosbags.rosbag2 import Reader
 
-    from hop_monitor.bags import TYPESTORE, replay, write_replay_outputs, write_synth
+    from hop_monitor.bags.replay import TYPESTORE, replay, write_replay_outputs, write_synth
 
     bag = tmp_path / "short"
     write_synth(bag, "steep_loaded_descent", duration_s=6)
@@ -147,7 +147,7 @@ def test_results_bag_statuses_carry_the_offline_node_name(tmp_path):
 @pytest.mark.parametrize("harness", [dict(namespace="/truck7")], indirect=True)
 def test_two_monitors_never_share_a_status_name(harness):
     """Two trucks' monitors on one /diagnostics: every status name starts with the node's full name."""
-    from hop_monitor.node import HopMonitorNode
+    from hop_monitor.ros.node import HopMonitorNode
     from rclpy.parameter import Parameter
 
     h = harness
@@ -210,7 +210,7 @@ class _Listener:
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Float64
 
-        from hop_monitor.node import OUTPUT_QOS
+        from hop_monitor.ros.node import OUTPUT_QOS
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("trust_listener", context=self.ctx)
@@ -247,7 +247,7 @@ class _Listener:
 
 
 def _node_process(*ros_args):
-    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", *ros_args], env=dict(os.environ),
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", *ros_args], env=dict(os.environ),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=REPO)
     lines: list[str] = []
     threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
@@ -281,7 +281,7 @@ def test_sigterm_sends_every_status_stale():
 # ----------------------------------------------------------------------------- D: sim time without /clock
 @pytest.mark.ros
 def test_sim_time_without_clock_says_so_and_recovers():
-    from hop_monitor.ros_demo import time_msg
+    from hop_monitor.ros.demo import time_msg
 
     proc, lines = _node_process("-p", "use_sim_time:=true")
     lis = _Listener()
@@ -387,7 +387,7 @@ def test_sim_time_clock_stopping_mid_run_turns_the_outputs_stale_then_recovers(h
 def _run_node_cli(*args: str, timeout: float = 60.0) -> tuple[int | None, str, list[str]]:
     """``hop_monitor_node ARGS`` in its own process: (exit code, stdout, stderr lines). A node that starts
     running instead of exiting is stopped at once (SIGINT, then kill) and reported with exit code None."""
-    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", *args], env=dict(os.environ),
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", *args], env=dict(os.environ),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     lines: list[str] = []
     out: list[str] = []

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hop_monitor.operating_point import (TRACTION_ASYMPTOTE, Feasibility, grade_percent_to_rad,
+from hop_monitor.model.operating_point import (TRACTION_ASYMPTOTE, Feasibility, grade_percent_to_rad,
                                          operating_point)
-from hop_monitor.truck import GRAVITY_MPS2, load_truck
+from hop_monitor.model.truck import GRAVITY_MPS2, load_truck
 
 GRADES = np.linspace(-16, 16, 9)
 
@@ -85,7 +85,7 @@ def test_traction_limit_flags_beyond_curve_maximum(truck):
 
 
 def test_wheel_lift_flags():
-    from hop_monitor.truck import default_truck
+    from hop_monitor.model.truck import default_truck
     vp = default_truck().at_payload(0.0).replace(h_m=12.0)
     op = operating_point(vp, 5.0, grade_percent_to_rad([60.0, -60.0, 0.0]))
     assert op.flags[0] & Feasibility.FRONT_WHEEL_LIFT  # steep climb unloads the front
@@ -158,7 +158,7 @@ def test_acceleration_raises_rear_load_like_grade(truck):
 def test_wheel_based_speed_is_the_same_physics_at_the_ground_speed_it_implies():
     """A wheel-based speed V0 = omega r_r: omega_r0 = V0 / r_r and the truck's ground speed is
     V0 (1 - s_r0); evaluated there, the ground-speed form gives the same operating point and matrices."""
-    from hop_monitor.dynamics import matrices
+    from hop_monitor.model.dynamics import matrices
 
     truck, _ = load_truck()
     vp = truck.at_payload(np.array([0.0, 120e3, 227e3]))

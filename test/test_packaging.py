@@ -46,7 +46,7 @@ def test_colcon_installs_entry_points_config_and_index(colcon_ws):
     assert (inst / "share/hop_monitor/config/reference_truck.yaml").is_file()
     assert (inst / "share/hop_monitor/package.xml").is_file()
     assert (inst / "share/ament_index/resource_index/packages/hop_monitor").is_file()
-    assert (inst / f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages/hop_monitor/stability.py").is_file()
+    assert (inst / f"lib/python{sys.version_info.major}.{sys.version_info.minor}/site-packages/hop_monitor/model/stability.py").is_file()
 
 
 def test_installed_cli_runs_from_the_install_space(colcon_ws, tmp_path):
@@ -55,7 +55,7 @@ def test_installed_cli_runs_from_the_install_space(colcon_ws, tmp_path):
                           "--json"], cwd=tmp_path, env=_env(colcon_ws), capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["verdict"] in {"STABLE", "POTENTIALLY_UNSTABLE", "UNSTABLE"}
-    where = subprocess.run([sys.executable, "-c", "import hop_monitor.params as p; print(p.__file__); "
+    where = subprocess.run([sys.executable, "-c", "import hop_monitor.model.params as p; print(p.__file__); "
                             "print(p.default_config_path())"], cwd=tmp_path, env=_env(colcon_ws),
                            capture_output=True, text=True, timeout=60)
     module, config = where.stdout.split()

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hop_monitor.errors import ConfigError
-from hop_monitor.params import default_config_path, parse_override
-from hop_monitor.truck import load_truck
+from hop_monitor.model.params import default_config_path, parse_override
+from hop_monitor.model.truck import load_truck
 
 REF = default_config_path().read_text()
 

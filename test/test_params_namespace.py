@@ -20,8 +20,8 @@ import pytest
 import yaml
 
 from hop_monitor.errors import ConfigError
-from hop_monitor.ros_demo import stop_node
-from hop_monitor import params as P  # attributes looked up per test: each test fails on its own
+from hop_monitor.ros.demo import stop_node
+from hop_monitor.model import params as P  # attributes looked up per test: each test fails on its own
 
 REPO = Path(__file__).resolve().parents[1]
 WORN = REPO / "config" / "worn_tyres_truck.yaml"
@@ -147,7 +147,7 @@ def _env() -> dict:
 @contextmanager
 def running_node(*ros_args: str, want: str = "monitoring truck", timeout: float = 60.0):
     """hop_monitor_node in its own process (this test's private domain); yields (proc, stderr lines)."""
-    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", *ros_args], env=_env(),
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", *ros_args], env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=REPO)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
@@ -202,7 +202,7 @@ def test_namespaced_node_refuses_the_root_namespace_file(tmp_path):
     shipped) does not apply (rcl: /hop_monitor only). The node ran the reference truck (STABLE where the
     worn truck warns); now it refuses, one line, exit 2."""
     root = _worn_as(tmp_path, "hop_monitor")
-    out = subprocess.run([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-r", "__ns:=/truck7",
+    out = subprocess.run([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-r", "__ns:=/truck7",
                           "--params-file", str(root)], capture_output=True, text=True, timeout=60, env=_env(),
                          cwd=REPO)
     lines = out.stderr.strip().splitlines()
@@ -213,7 +213,7 @@ def test_namespaced_node_refuses_the_root_namespace_file(tmp_path):
 
 @pytest.mark.ros
 def test_renamed_node_refuses_the_file_for_the_old_name():
-    out = subprocess.run([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-r", "__node:=monitor7",
+    out = subprocess.run([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-r", "__node:=monitor7",
                           "--params-file", str(WORN)], capture_output=True, text=True, timeout=60, env=_env(),
                          cwd=REPO)
     assert out.returncode == 2 and "/monitor7" in out.stderr and len(out.stderr.strip().splitlines()) == 1
@@ -251,7 +251,7 @@ def test_a_layer_that_applies_to_nothing_here_is_refused(tmp_path):
     base = _worn_as(tmp_path, "/**/hop_monitor")
     other = tmp_path / "other.yaml"
     other.write_text(yaml.safe_dump({"/truck8/hop_monitor": {"ros__parameters": {"monitor": {"zeta_sm": 0.06}}}}))
-    out = subprocess.run([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-r", "__ns:=/truck7",
+    out = subprocess.run([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-r", "__ns:=/truck7",
                           "--params-file", str(base), "--params-file", str(other)], capture_output=True, text=True,
                          timeout=60, env=_env(), cwd=REPO)
     lines = out.stderr.strip().splitlines()
@@ -302,7 +302,7 @@ def test_integer_for_a_float_parameter_stays_a_double(tmp_path):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from hop_monitor.node import HopMonitorNode
+    from hop_monitor.ros.node import HopMonitorNode
 
     f = tmp_path / "int.yaml"
     f.write_text(WORN.read_text().replace("tyre_damping_rear_n_s_per_m: 5000.0", "tyre_damping_rear_n_s_per_m: 5000")
@@ -331,7 +331,7 @@ def test_integer_for_a_float_parameter_stays_a_double(tmp_path):
 
 
 def test_help_lists_the_key_forms():
-    out = subprocess.run([sys.executable, "-m", "hop_monitor.node", "--help"], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-m", "hop_monitor.ros.node", "--help"], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0
     for form in ("/**/hop_monitor:", "/truck7/hop_monitor:", "/**:", "/truck7/*:", "root namespace only"):

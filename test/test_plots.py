@@ -9,7 +9,7 @@ from matplotlib.collections import PathCollection
 from matplotlib.colors import to_rgb
 from matplotlib.transforms import Bbox
 
-from hop_monitor.plots import _LABELS, _SCALE, _plain_tick, replay_report, root_locus, sweep_histograms
+from hop_monitor.study.plots import _LABELS, _SCALE, _plain_tick, replay_report, root_locus, sweep_histograms
 
 ZETA_SM = 0.05
 

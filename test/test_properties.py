@@ -9,12 +9,12 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from hop_monitor.errors import ConfigError
-from hop_monitor.estimator import SPEED, InputFilter
-from hop_monitor.monitor import Hysteresis, Monitor, MonitorSettings
-from hop_monitor.operating_point import Feasibility
-from hop_monitor.params import TRUCK_PARAMS, validate_value
-from hop_monitor.stability import ModelOptions, StabilityClass as SC, evaluate
-from hop_monitor.truck import default_truck
+from hop_monitor.monitor.estimator import SPEED, InputFilter
+from hop_monitor.monitor.pipeline import Hysteresis, Monitor, MonitorSettings
+from hop_monitor.model.operating_point import Feasibility
+from hop_monitor.model.params import TRUCK_PARAMS, validate_value
+from hop_monitor.model.stability import ModelOptions, StabilityClass as SC, evaluate
+from hop_monitor.model.truck import default_truck
 
 ANY = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64)
 FIELDS = ("mass_kg", "iyy_kg_m2", "a_m", "b_m", "h_m", "k_front_n_per_m", "k_rear_n_per_m", "c_front_n_s_per_m",

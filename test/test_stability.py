@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from hop_monitor.dynamics import Matrices, eigenvalues, matrices, state_matrix, state_matrix_6
-from hop_monitor.operating_point import grade_percent_to_rad, operating_point
-from hop_monitor.stability import (ModelOptions, StabilityClass, classify, damping_ratio, evaluate,
+from hop_monitor.model.dynamics import Matrices, eigenvalues, matrices, state_matrix, state_matrix_6
+from hop_monitor.model.operating_point import grade_percent_to_rad, operating_point
+from hop_monitor.model.stability import (ModelOptions, StabilityClass, classify, damping_ratio, evaluate,
                                    undamped_criteria)
 
 
@@ -178,7 +178,7 @@ def test_infeasible_cases_get_nan_margin_and_no_class(truck):
 
 
 def test_prepared_fast_routes_agree_with_eigenvalues(truck):
-    from hop_monitor.stability import finish, prepare
+    from hop_monitor.model.stability import finish, prepare
     rng = np.random.default_rng(8)
     n = 2000
     vp = truck.at_payload(rng.uniform(0, 227e3, n)).replace(

@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from hop_monitor.errors import ConfigError
-from hop_monitor.stability import ModelOptions, evaluate
-from hop_monitor.sweep import (AXES, _chunk_path, cross_check, load_grid, run_sweep, scenario_params, summary,
+from hop_monitor.model.stability import ModelOptions, evaluate
+from hop_monitor.study.sweep import (AXES, _chunk_path, cross_check, load_grid, run_sweep, scenario_params, summary,
                                write_report)
 
 # steep grades, light damping: every class occurs, including power-limited and unstable cases
@@ -165,7 +165,7 @@ def test_bad_grid_files(tmp_path, mutate, needle):
 
 @pytest.mark.parametrize("preset,grade_axis", [("thesis", "grade_deg"), ("physical", "grade_percent")])
 def test_reference_grid_has_the_published_size(preset, grade_axis):
-    from hop_monitor.sweep import preset_grid_path
+    from hop_monitor.study.sweep import preset_grid_path
     g = load_grid(preset_grid_path(preset))
     assert [sc.n_cases for sc in g.scenarios.values()] == [33_203_125, 33_203_125]
     assert g.scenarios["full"].axes["a_m"][0] == 3.54 and len(g.scenarios["full"].axes[grade_axis]) == 17

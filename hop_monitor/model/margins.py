@@ -6,7 +6,7 @@ steady speeds of the scan (``max_safe_speed``) and the members of the
 uncertainty set (``robust_margin``). Both run here through the core's own
 equations (``operating_point.equilibrium/traction/slip/wheel_speed``,
 ``dynamics.traction_coupling/damping_entries/stiffness_entries``) compiled for
-scalars, and the eigenvalue-free tests of ``fastclass`` in branch-free form, so
+scalars, and the eigenvalue-free tests of ``routh`` in branch-free form, so
 each loop over variants is straight arithmetic that runs in SIMD lanes.
 
 The node (one cycle at a time) and the offline replay (every cycle of a bag)
@@ -21,8 +21,10 @@ from dataclasses import fields
 import numpy as np
 from numba import njit
 
-from . import dynamics, operating_point
-from .fastclass import hurwitz5_all, hurwitz10_all, quintic_entries, rotated
+from . import dynamics
+
+from . import operating_point
+from .routh import hurwitz5_all, hurwitz10_all, quintic_entries, rotated
 from .operating_point import MIN_SPEED_MPS
 from .truck import GRAVITY_MPS2, VehicleParams
 
@@ -168,7 +170,7 @@ def _member_pass(v, lvl, inner, full_pitch, z, code):
 @njit(cache=True, error_model="numpy")
 def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, wheel_based, pivot, iters, code, growing):
     """(least zeta_min, its member) over the uncertainty set's feasible, non-growing members: the upper
-    end of the bisection bracket on [0, 1] after iters + 1 halvings (exactly ``fastclass.worst_zeta``
+    end of the bisection bracket on [0, 1] after iters + 1 halvings (exactly ``routh.worst_zeta``
     without a hint); (NaN, -1) if there is none. Member ih * L^4 + j: CG height x levels[ih], the rest
     x inner[:, j]. ``pivot``: the member tried first (last cycle's answer; -1: none) -- it changes the
     work, never the result. Marks the growing members (which the test cannot rank) in ``growing``.

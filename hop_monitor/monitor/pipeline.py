@@ -9,27 +9,27 @@ time, so live and offline results agree to the last bit.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, fields, replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .dynamics import state_matrix, tyre_matrices
+from ..model.dynamics import state_matrix, tyre_matrices
+from .channels import INPUT_NAMES, MODE_FIELDS
+from .units import format_number, grade_to_rad, payload_to_kg, reading_to_si  # noqa: F401 (re-exported)
 from .estimator import (COUNT_FIELDS, GRADE, PAYLOAD, REJECT_REASONS, SAMPLE_FIELDS, SPEED, InputFilter,
                         feed_and_sample, make_filter, run_filters)
-from .fastclass import cos_table
-from .margins import cycle_margins, member_multipliers, robust_worst_zeta, vehicle_rows
-from .operating_point import Feasibility, grade_percent_to_rad
-from .stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
-from .truck import TruckDescription, VehicleParams
+from ..model.routh import cos_table
+from ..model.margins import cycle_margins, member_multipliers, robust_worst_zeta, vehicle_rows
+from ..model.operating_point import Feasibility
+from ..model.stability import DiagnosticLevel, ModelOptions, StabilityClass, damping_ratio, finish, prepare
+from ..model.truck import TruckDescription, VehicleParams
 
 __all__ = ["MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "Monitor", "INPUTS",
            "MODE_FIELDS", "DiagnosticsThrottle", "status_name", "diagnostic_statuses", "grade_to_rad",
            "payload_to_kg", "reading_to_si", "format_number"]
 
-INPUTS = ("speed", "grade", "payload")
-MODE_FIELDS = ("sigma_per_s", "omega_rad_s", "zeta", "frequency_hz", "passive_zeta", "label")
+INPUTS = INPUT_NAMES  # the inputs, in the order of the filters (channels.INPUTS)
 BACKWARD_JUMP_S = 0.5  # the clock going back more than this resets filters and hysteresis
 # Standstill band (m/s): below ENTER the truck counts as stopped until it passes EXIT, so a
 # noisy speed near zero does not flap between "standstill" and a verdict.
@@ -229,30 +229,6 @@ class CycleResult:
         return self._build()[2]
 
 
-def grade_to_rad(value: float, unit: str) -> float:
-    """A grade reading in ``unit`` (percent: beta = atan(G/100), degrees, radians) to radians."""
-    if unit == "percent":
-        return float(grade_percent_to_rad(value))
-    return math.radians(value) if unit == "degrees" else float(value)
-
-
-def payload_to_kg(value: float, unit: str) -> float:
-    """A payload reading in ``unit`` (tonnes or kg) to kg."""
-    return value * 1000.0 if unit == "tonnes" else float(value)
-
-
-def reading_to_si(convert: Callable[[float, str], float], value: float, unit: str) -> float:
-    """A reading in ``unit`` to SI, keeping what the screening must see: NaN and +-inf stay non-finite
-    (atan(inf) of a percent grade is a finite pi/2, which would pass as merely out of range), and a
-    finite reading stays finite (1e306 t is out of range, not an overflow to inf). The node and the
-    offline replay convert every reading through this."""
-    value = float(value)
-    if not math.isfinite(value):
-        return value
-    out = convert(value, unit)
-    return out if math.isfinite(out) else math.copysign(sys.float_info.max, out)
-
-
 class DiagnosticsThrottle:
     """When to publish /diagnostics: every ``period_s`` of clock time, and at once when the level or
     the verdict changes (or the clock goes back). Shared by the node and the offline replay."""
@@ -287,11 +263,6 @@ def diagnostic_statuses(r: "CycleResult", hardware_id: str, input_names: Mapping
         out.append((status_name(node_name, f"input {input_names.get(s.name, s.name)}"), s.level, s.message,
                     hardware_id, s.values))
     return out
-
-
-def format_number(x: float, spec: str = ".4g") -> str:
-    """A number as the diagnostics key-values show it ("nan" for NaN, inf or None)."""
-    return "nan" if x is None or not math.isfinite(x) else format(x, spec)
 
 
 _fmt = format_number

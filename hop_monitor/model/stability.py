@@ -171,8 +171,8 @@ class Prepared:
                         self.feasible[index], self.options)
 
     def fast_class(self) -> NDArray[np.int8]:
-        """Class by the eigenvalue-free Routh-Hurwitz route (``fastclass``); INFEASIBLE where not feasible."""
-        from .fastclass import classify_batch
+        """Class by the eigenvalue-free Routh-Hurwitz route (``routh``); INFEASIBLE where not feasible."""
+        from .routh import classify_batch
 
         out = np.full(self.feasible.shape, StabilityClass.INFEASIBLE, dtype=np.int8)
         f = self.feasible
@@ -184,7 +184,7 @@ class Prepared:
     def worst_margin(self, hint_zeta: float = math.nan) -> float:
         """Least margin over the feasible cases: bisection on the Hurwitz test for the non-growing
         ones, eigenvalues for the growing ones (whose margins are below any non-growing one)."""
-        from .fastclass import worst_zeta
+        from .routh import worst_zeta
 
         f = np.flatnonzero(self.feasible)
         if f.size == 0:

@@ -17,9 +17,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Writer
 from rosgraph_msgs.msg import Clock
 
-from .bags import OUTPUT_TOPICS, TYPESTORE, _open, _prepare_out, latched_qos, open_writer, reliable_qos, sensor_qos
-from .errors import BagError
-from .ros_demo import TelemetryPublisher, ensure_local_discovery, spawn_node, stop_node, time_msg
+from ..bags.replay import OUTPUT_TOPICS, TYPESTORE, _open, _prepare_out, latched_qos, open_writer, reliable_qos, sensor_qos
+from ..errors import BagError
+from .demo import TelemetryPublisher, ensure_local_discovery, spawn_node, stop_node, time_msg
 
 __all__ = ["play", "record", "record_live_demo"]
 
@@ -171,7 +171,7 @@ def record(out: str | Path, *, duration_s: float, topics: dict[str, str] | None 
     is filled with messages, per-topic counts, seconds and ``stopped_by`` (the signal's name or None)."""
     from rclpy.signals import SignalHandlerOptions
 
-    from .bags import WRITTEN_BY
+    from ..bags.replay import WRITTEN_BY
 
     ensure_local_discovery()
     out = Path(out)
@@ -208,7 +208,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
     SIGINT/SIGTERM end it early with the bag closed normally, as ``record``; returns ``record``'s stats."""
     from rclpy.signals import SignalHandlerOptions
 
-    from .bags import WRITTEN_BY, _discard_partial
+    from ..bags.replay import WRITTEN_BY, _discard_partial
 
     ensure_local_discovery()
     out = Path(out)

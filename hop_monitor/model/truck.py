@@ -14,7 +14,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ConfigError
+from ..errors import ConfigError
 from .params import TRUCK_PARAMS, default_config_path, load_params_file
 
 __all__ = ["TruckDescription", "VehicleParams", "GRAVITY_MPS2", "load_truck", "default_truck"]

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from hop_monitor.fastclass import _hurwitz10, _hurwitz5, _rotated, classify_batch, cos_table, quintic
-from hop_monitor.dynamics import state_matrix
-from hop_monitor.stability import ModelOptions, evaluate
+from hop_monitor.model.routh import _hurwitz10, _hurwitz5, _rotated, classify_batch, cos_table, quintic
+from hop_monitor.model.dynamics import state_matrix
+from hop_monitor.model.stability import ModelOptions, evaluate
 
 
 def _coeffs(roots):

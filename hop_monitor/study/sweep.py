@@ -4,7 +4,7 @@ Data flow per chunk (one grade x one speed): the core's ``operating_point``
 for every (rho, h, a) combination -> the core's ``matrices`` at unit tyre
 stiffness/damping (M, C, K are affine in k_f, k_r, c_f, c_r, so these bases
 give every inner case exactly) -> the compiled Routh-Hurwitz classifier
-(``fastclass``) over (I_yy, k_f, k_r, c_f, c_r). Eigenvalues, through the
+(``routh``) over (I_yy, k_f, k_r, c_f, c_r). Eigenvalues, through the
 core's ``evaluate``, only for the unstable cases and the root-locus sample.
 
 A grid file fixes the study's conventions too (docs/model.md §7.13): grade axis ``grade_deg`` or
@@ -30,14 +30,14 @@ import yaml
 from numba import njit
 from numpy.typing import ArrayLike
 
-from .dynamics import matrices
-from .errors import ConfigError
-from .fastclass import classify_one, cos_table
-from .operating_point import MIN_SPEED_MPS, SPEED_KINDS, Feasibility, grade_percent_to_rad, operating_point
-from .params import TRUCK_PARAMS, default_config_path, validate_value
-from .stability import ModelOptions, StabilityClass, evaluate
-from .staging import clear_stage
-from .truck import TruckDescription, VehicleParams, load_truck
+from ..model.dynamics import matrices
+from ..errors import ConfigError
+from ..model.routh import classify_one, cos_table
+from ..model.operating_point import MIN_SPEED_MPS, SPEED_KINDS, Feasibility, grade_percent_to_rad, operating_point
+from ..model.params import TRUCK_PARAMS, default_config_path, validate_value
+from ..model.stability import ModelOptions, StabilityClass, evaluate
+from ..staging import clear_stage
+from ..model.truck import TruckDescription, VehicleParams, load_truck
 
 __all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "Grid", "Scenario",
            "load_grid", "default_grid_path", "preset_grid_path", "run_sweep", "chunk_result", "chunk_operating_points",

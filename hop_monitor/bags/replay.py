@@ -19,15 +19,15 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from .errors import BagError, ConfigError
-from .estimator import BACKENDS
-from .staging import clear_stage
-from .monitor import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
+from ..errors import BagError, ConfigError
+from ..monitor.estimator import BACKENDS
+from ..staging import clear_stage
+from ..monitor.pipeline import (INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor, MonitorSettings,
                       diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si)
-from .operating_point import grade_percent_to_rad
+from ..model.operating_point import grade_percent_to_rad
 from .scenarios import SCENARIOS, generate
-from .stability import StabilityClass
-from .truck import TruckDescription, load_truck
+from ..model.stability import StabilityClass
+from ..model.truck import TruckDescription, load_truck
 
 __all__ = ["TYPESTORE", "INPUT_MSGTYPES", "OUTPUT_TOPICS", "write_synth", "read_inputs", "replay", "ReplayResult",
            "write_replay_outputs", "open_writer", "InputMessages", "sensor_qos", "reliable_qos", "latched_qos", "BAG_EPOCH_NS"]
@@ -83,7 +83,7 @@ def open_writer(path: Path, storage: str, compress: bool = False) -> Writer:
     ``compress``: mcap: MCAP zstd chunk compression (a plain .mcap that the mcap library, Foxglove and
     ros2 bag open; metadata compression ""/""); sqlite3: rosbag2's zstd file compression (.db3.zstd,
     metadata FILE/zstd: ros2 bag and rosbags read it, plain sqlite tools do not)."""
-    from .bag_format import JazzyWriter
+    from .format import JazzyWriter
     return JazzyWriter(path, _storage(storage), compress)
 
 
@@ -615,7 +615,7 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
         summ = summarize(res)
         write_timeline(res, stage / "timeline.csv", progress)
         if plot:
-            from .plots import replay_report
+            from ..study.plots import replay_report
             s = _series(res)
             replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
                           f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",

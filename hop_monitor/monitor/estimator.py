@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .params import ESTIMATOR_BACKENDS
+from ..model.params import ESTIMATOR_BACKENDS
 
 __all__ = ["FilterConfig", "InputFilter", "FilterpyInputFilter", "BACKENDS", "make_filter", "Sample", "SPEED",
            "GRADE", "PAYLOAD", "REJECT_REASONS", "run_filters", "feed_and_sample", "SAMPLE_FIELDS", "COUNT_FIELDS"]

@@ -34,13 +34,13 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
-from .errors import ConfigError
-from .monitor import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor,
+from ..errors import ConfigError
+from ..monitor.pipeline import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor,
                       MonitorSettings, diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si, status_name)
-from .params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
+from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
-from .stability import DiagnosticLevel
-from .truck import TruckDescription
+from ..model.stability import DiagnosticLevel
+from ..model.truck import TruckDescription
 
 __all__ = ["HopMonitorNode", "main", "OUTPUT_QOS", "VERDICT_QOS"]
 

@@ -33,7 +33,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 __all__ = [
     "ParamSpec",

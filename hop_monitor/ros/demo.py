@@ -24,10 +24,10 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, String
 
-from .errors import HopMonitorError
-from .monitor import format_number as _fmt
+from ..errors import HopMonitorError
+from ..monitor.pipeline import format_number as _fmt
 from .node import OUTPUT_QOS, VERDICT_QOS
-from .scenarios import generate
+from ..bags.scenarios import generate
 
 __all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery", "time_msg", "spawn_node", "stop_node"]
 
@@ -49,7 +49,7 @@ def _yaml_float(x: float) -> str:
 
 def spawn_node(*ros_args: str) -> subprocess.Popen:
     """hop_monitor_node in its own process on sim time (this process drives /clock)."""
-    return subprocess.Popen([sys.executable, "-m", "hop_monitor.node", "--ros-args", "-p", "use_sim_time:=true",
+    return subprocess.Popen([sys.executable, "-m", "hop_monitor.ros.node", "--ros-args", "-p", "use_sim_time:=true",
                              *ros_args], env=dict(os.environ))
 
 

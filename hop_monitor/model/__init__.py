@@ -1,0 +1,10 @@
+"""The 3-DOF power-hop model (docs/model.md), ROS-free.
+
+``params``           the parameter schema: every setting declared once (name, type, unit, range, default)
+``truck``            the truck description (``TruckDescription``) and its per-payload ``VehicleParams``
+``operating_point``  speed, grade, payload, acceleration -> loads, traction, slip (§2) and feasibility
+``dynamics``         M, C, K and the state matrix (§3)
+``stability``        eigenvalues -> damping-ratio margin and verdict (§4), vectorised
+``routh``            compiled Routh-Hurwitz kernels: the quintic, sector tests, bisection for zeta_min
+``margins``          the compiled per-cycle safe-speed scan and robust margin
+"""
