@@ -37,6 +37,9 @@ from ..errors import ConfigError
 
 __all__ = [
     "ParamSpec",
+    "spec",
+    "MAX_PAYLOAD_FRACTION",
+    "SCAN_START_SPEED_MPS",
     "TRUCK_PARAMS",
     "MONITOR_PARAMS",
     "INPUT_PARAMS",
@@ -195,9 +198,19 @@ ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS
 _BY_NAME: dict[str, ParamSpec] = {p.name: p for p in ALL_PARAMS}
 
 
+def spec(name: str) -> ParamSpec:
+    """The declaration of parameter ``name`` (KeyError if there is none): its type, range and default."""
+    return _BY_NAME[name]
+
+
+# Limits used by more than one layer, named once.
+MAX_PAYLOAD_FRACTION = 1.5  # the heaviest payload the monitor and the sweep accept, x the truck's capacity
+SCAN_START_SPEED_MPS = 8.0 / 3.6  # 8 km/h: the reference study's lowest speed, where safe-speed scans start (docs/model.md §5, §7.8)
+
+
 def default_config_path() -> Path:
     """The shipped reference-truck params file (source tree, pip or colcon install)."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the hop_monitor package directory (this is model/params.py)
     candidates = [
         here.parent / "config" / "reference_truck.yaml",  # source tree / editable
         Path(sys.prefix) / "share" / NODE_NAME / "config" / "reference_truck.yaml",
