@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from hop_monitor.monitor.pipeline import Hysteresis, Monitor, MonitorSettings
+from hop_monitor.monitor import Hysteresis, Monitor, MonitorSettings
 from hop_monitor.model.operating_point import grade_percent_to_rad
 from hop_monitor.model.stability import DiagnosticLevel, StabilityClass as SC, evaluate
 from hop_monitor.model.truck import load_truck

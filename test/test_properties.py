@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from hop_monitor.errors import ConfigError
 from hop_monitor.monitor.estimator import SPEED, InputFilter
-from hop_monitor.monitor.pipeline import Hysteresis, Monitor, MonitorSettings
+from hop_monitor.monitor import Hysteresis, Monitor, MonitorSettings
 from hop_monitor.model.operating_point import Feasibility
 from hop_monitor.model.params import TRUCK_PARAMS, validate_value
 from hop_monitor.model.stability import ModelOptions, StabilityClass as SC, evaluate
