@@ -7,10 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from hop_monitor.model.routh import cos_table, worst_zeta
+from oracles import fast_class
+
 from hop_monitor.model.margins import member_multipliers, robust_worst_zeta, safe_scan, vehicle_rows
+from hop_monitor.model.params import SCAN_START_SPEED_MPS
+from hop_monitor.model.routh import cos_table, worst_zeta
 from hop_monitor.model.stability import ModelOptions, StabilityClass, finish, prepare
 from hop_monitor.model.truck import load_truck
+from hop_monitor.model.uncertainty import UncertaintySet
 
 OPTS = ModelOptions(power_limit_infeasible=False)
 LEVELS = np.linspace(0.85, 1.15, 3)
@@ -27,13 +31,13 @@ def _random_points(n, seed):
 def test_safe_scan_classifies_each_speed_as_the_core_does(full_pitch, speed_kind):
     truck, _ = load_truck()
     opts = ModelOptions(full_pitch=full_pitch, power_limit_infeasible=False, speed_kind=speed_kind)
-    speeds = np.linspace(8 / 3.6, 15.64, 128)
+    speeds = np.linspace(SCAN_START_SPEED_MPS, 15.64, 128)
     clear = np.empty(speeds.size, np.bool_)
     n_clear = 0
     for payload, grade, _, _ in _random_points(150, 1):
         vp = truck.at_payload(payload)
         safe_scan(vehicle_rows(vp, 1)[0], grade, speeds, full_pitch, speed_kind == "wheel", cos_table(0.05), clear)
-        core = prepare(vp, speeds, grade, 0.0, opts).fast_class() == StabilityClass.STABLE
+        core = fast_class(prepare(vp, speeds, grade, 0.0, opts)) == StabilityClass.STABLE
         np.testing.assert_array_equal(clear, core)
         # and the eigenvalue route agrees: clear <=> margin > 0
         margin = finish(prepare(vp, speeds, grade, 0.0, opts)).margin
@@ -42,26 +46,22 @@ def test_safe_scan_classifies_each_speed_as_the_core_does(full_pitch, speed_kind
     assert 0 < n_clear < 150 * speeds.size  # both outcomes occur
 
 
-def _members(vp, f):
-    return vp.replace(k_front_n_per_m=vp.k_front_n_per_m * f[:, 0], k_rear_n_per_m=vp.k_rear_n_per_m * f[:, 1],
-                      c_front_n_s_per_m=vp.c_front_n_s_per_m * f[:, 2], c_rear_n_s_per_m=vp.c_rear_n_s_per_m * f[:, 2],
-                      iyy_kg_m2=vp.iyy_kg_m2 * f[:, 3], h_m=vp.h_m * f[:, 4])
-
-
 @pytest.mark.parametrize("speed_kind", ["ground", "wheel"])
 def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot(speed_kind):
     """Same answer as routh.worst_zeta over the core's member matrices, whatever member is tried first;
     and within the bisection resolution of the least eigenvalue-route zeta of the set."""
     truck, _ = load_truck()
     opts = ModelOptions(power_limit_infeasible=False, speed_kind=speed_kind)
+    unc = UncertaintySet.build(0.15, 3)
+    np.testing.assert_array_equal(unc.levels, LEVELS)
     inner = member_multipliers(LEVELS)
-    unc = np.array([(*inner[:, j], LEVELS[ih]) for ih in range(3) for j in range(inner.shape[1])])
-    n = len(unc)
+    np.testing.assert_array_equal(unc.inner, inner)
+    n = unc.size
     code, growing = np.empty(n, np.int8), np.empty(n, np.bool_)
     checked = 0
     for payload, grade, speed, accel in _random_points(60, 2):
         vp = truck.at_payload(payload)
-        p = prepare(_members(vp, unc), speed, grade, accel, opts)
+        p = prepare(unc.apply(vp), speed, grade, accel, opts)
         f = np.flatnonzero(p.feasible)
         results = {robust_worst_zeta(vehicle_rows(vp, 1)[0], grade, accel, speed, LEVELS, inner, opts.full_pitch,
                                      speed_kind == "wheel", pivot,

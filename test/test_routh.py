@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hop_monitor.model.routh import _hurwitz10, _hurwitz5, _rotated, classify_batch, cos_table, quintic
+from hop_monitor.model.routh import classify_batch, cos_table, hurwitz5, hurwitz10, quintic, rotated
 from hop_monitor.model.dynamics import state_matrix
 from hop_monitor.model.stability import ModelOptions, evaluate
 
@@ -19,7 +19,7 @@ def _coeffs(roots):
 
 def test_routh_matches_roots_on_random_polynomials():
     rng = np.random.default_rng(0)
-    for deg, fn in ((5, _hurwitz5), (10, _hurwitz10)):
+    for deg, fn in ((5, hurwitz5), (10, hurwitz10)):
         seen = [0, 0]
         for _ in range(3000):
             pairs = [complex(rng.normal(-0.4, 1.0), abs(rng.normal(0, 3))) for _ in range(deg // 2)]
@@ -49,8 +49,8 @@ def test_rotated_product_detects_exactly_the_zeta_sector(zeta_sm):
         s = complex(-zeta * wn, wn * math.sqrt(1 - zeta * zeta))
         roots = [s, s.conjugate(), complex(-2, 9), complex(-2, -9), -1.5]
         b = _coeffs(roots)
-        r = _rotated(*b, *cos_table(zeta_sm)[1:])
-        assert _hurwitz10(*r) == expect
+        r = rotated(*b, *cos_table(zeta_sm)[1:])
+        assert hurwitz10(*r) == expect
         # r's roots are the roots of p rotated by +-phi
         phi = math.asin(zeta_sm)
         rot = np.concatenate([np.array(roots) * np.exp(1j * phi), np.array(roots) * np.exp(-1j * phi)])

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from hop_monitor.model.dynamics import Matrices, eigenvalues, matrices, state_matrix, state_matrix_6
+from oracles import fast_class, state_matrix_6
+
+from hop_monitor.model.dynamics import Matrices, eigenvalues, matrices, state_matrix
 from hop_monitor.model.operating_point import grade_percent_to_rad, operating_point
 from hop_monitor.model.stability import (ModelOptions, StabilityClass, classify, damping_ratio, evaluate,
                                    undamped_criteria)
@@ -186,7 +188,7 @@ def test_prepared_fast_routes_agree_with_eigenvalues(truck):
     p = prepare(vp, rng.uniform(2, 15.6, n), np.arctan(rng.uniform(-0.16, 0.16, n)), 0.0,
                 ModelOptions(power_limit_infeasible=False))
     v = finish(p)
-    assert_array_equal(p.fast_class(), v.stability_class)
+    assert_array_equal(fast_class(p), v.stability_class)
     # margin > 0 is exactly class STABLE
     assert_array_equal(v.margin > 0, v.stability_class == StabilityClass.STABLE)
     for sl in (slice(0, 243), slice(500, 520), slice(1000, 1001)):

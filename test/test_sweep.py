@@ -12,8 +12,8 @@ import yaml
 
 from hop_monitor.errors import ConfigError
 from hop_monitor.model.stability import ModelOptions, evaluate
-from hop_monitor.study.sweep import (AXES, _chunk_path, cross_check, load_grid, run_sweep, scenario_params, summary,
-                               write_report)
+from hop_monitor.study.sweep import (AXES, CHUNK_SCHEMA, _chunk_path, chunk_result, cross_check, load_grid,
+                                     read_chunk, run_sweep, scenario_params, summary, write_chunk, write_report)
 
 # steep grades, light damping: every class occurs, including power-limited and unstable cases
 SMALL = {
@@ -114,6 +114,49 @@ def test_resume_recomputes_only_missing_chunks(small_run, grid_file, truck):
     with pytest.raises(ConfigError, match="different grid"):
         run_sweep(grid, out, truck=truck, options=ModelOptions(zeta_sm=0.08), workers=1, resume=True,
                   progress=False)
+
+
+def test_chunk_record_round_trips_and_foreign_chunks_are_recomputed(grid_file, truck, tmp_path):
+    """write_chunk/read_chunk are one pair; a chunk file of another layout (the untyped files before
+    CHUNK_SCHEMA, or one whose histogram names an axis the scenario lacks: once a KeyError) is computed
+    again, and a manifest of another chunk layout is refused in one line."""
+    grid = load_grid(grid_file)
+    sc = grid.scenarios["full"]
+    rec = chunk_result(truck, sc, (1, 0), grid.model_options())
+    p = tmp_path / "c.json"
+    write_chunk(p, rec)
+    back = read_chunk(p, sc, (1, 0))
+    assert back is not None and back.chunk == (1, 0) and back.n_cases == rec.n_cases
+    for name in ("counts", "flag_counts", "tally", "unstable_index"):
+        assert np.array_equal(getattr(back, name), getattr(rec, name)), name
+    assert back.hist.keys() == rec.hist.keys() and all(np.array_equal(back.hist[k], rec.hist[k]) for k in rec.hist)
+    assert read_chunk(p, sc, (0, 0)) is None  # not that chunk
+    out = tmp_path / "run"
+    first = run_sweep(grid, out, truck=truck, workers=1, progress=False, eigen_sample=10)
+    old_layout = _chunk_path(out, "full", (1, 0))
+    doc = json.loads(old_layout.read_text())
+    old = {k: v for k, v in doc.items() if k != "schema"}  # the untyped layout: named flags and tallies
+    old["flag_counts"] = dict(zip(("FRONT_WHEEL_LIFT", "REAR_WHEEL_LIFT", "TRACTION_LIMIT", "POWER_LIMIT",
+                                   "INVALID_INPUT", "BELOW_MIN_SPEED"), doc["flag_counts"]))
+    old["tally"] = {"D_neg_not_unstable": 0}
+    old_layout.write_text(json.dumps(old))
+    foreign = _chunk_path(out, "empty", (2, 1))
+    doc = json.loads(foreign.read_text())
+    doc["hist"]["wheel_m"] = doc["hist"].pop("h_m")
+    foreign.write_text(json.dumps(doc))
+    again = run_sweep(grid, out, truck=truck, workers=1, resume=True, progress=False, eigen_sample=10)
+    assert again.recomputed_chunks == 2
+    for name in first.scenarios:
+        assert again.scenarios[name]["counts"].tolist() == first.scenarios[name]["counts"].tolist()
+        assert again.scenarios[name]["tally"] == first.scenarios[name]["tally"]
+    manifest = out / "chunks" / "manifest.json"
+    doc = json.loads(manifest.read_text())
+    assert doc["chunk_schema"] == CHUNK_SCHEMA
+    doc["chunk_schema"] = CHUNK_SCHEMA - 1
+    manifest.write_text(json.dumps(doc))
+    with pytest.raises(ConfigError, match=rf"chunk schema {CHUNK_SCHEMA - 1}, this one writes {CHUNK_SCHEMA}") as exc:
+        run_sweep(grid, out, truck=truck, workers=1, resume=True, progress=False)
+    assert len(str(exc.value).splitlines()) == 1
 
 
 def test_deterministic_and_worker_count_independent(small_run, grid_file, truck, tmp_path):

@@ -5,6 +5,8 @@
 ``operating_point``  speed, grade, payload, acceleration -> loads, traction, slip (§2) and feasibility
 ``dynamics``         M, C, K and the state matrix (§3)
 ``stability``        eigenvalues -> damping-ratio margin and verdict (§4), vectorised
-``routh``            compiled Routh-Hurwitz kernels: the quintic, sector tests, bisection for zeta_min
+``routh``            compiled Routh-Hurwitz kernels: the quintic and its monic form, the rotation's cos table,
+                     the Hurwitz and sector tests (each once), bisection for zeta_min
+``uncertainty``      the robust margin's uncertainty set (``UncertaintySet``: levels, kernel multipliers, members)
 ``margins``          the compiled per-cycle safe-speed scan and robust margin
 """

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from .operating_point import OperatingPoint
 from .truck import VehicleParams
 
-__all__ = ["Matrices", "matrices", "tyre_matrices", "state_matrix", "state_matrix_6", "eigenvalues"]
+__all__ = ["Matrices", "matrices", "tyre_matrices", "state_matrix", "eigenvalues"]
 
 
 @dataclass(frozen=True)
@@ -106,17 +106,6 @@ def state_matrix(mx: Matrices) -> NDArray[np.float64]:
     A[..., 1, 3] = 1.0
     A[..., 2:, :2] = -inv_m[..., :, None] * mx.stiffness[..., :, :2]
     A[..., 2:, 2:] = -inv_m[..., :, None] * mx.damping
-    return A
-
-
-def state_matrix_6(mx: Matrices) -> NDArray[np.float64]:
-    """Full 6x6 first-order form on (q, q'); has the exact s = 0 root. For checks."""
-    shape = mx.damping.shape[:-2]
-    inv_m = 1.0 / mx.mass_diag
-    A = np.zeros(shape + (6, 6))
-    A[..., :3, 3:] = np.eye(3)
-    A[..., 3:, :3] = -inv_m[..., :, None] * mx.stiffness
-    A[..., 3:, 3:] = -inv_m[..., :, None] * mx.damping
     return A
 
 

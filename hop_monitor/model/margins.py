@@ -4,10 +4,11 @@
 Each cycle the monitor asks about many variants of its operating point: the
 steady speeds of the scan (``max_safe_speed``) and the members of the
 uncertainty set (``robust_margin``). Both run here through the core's own
-equations (``operating_point.equilibrium/traction/slip/wheel_speed``,
-``dynamics.traction_coupling/damping_entries/stiffness_entries``) compiled for
-scalars, and the eigenvalue-free tests of ``routh`` in branch-free form, so
-each loop over variants is straight arithmetic that runs in SIMD lanes.
+equations (``operating_point.equilibrium/traction/feasibility/slip/ground_and_wheel_speed``,
+``dynamics.traction_coupling/damping_entries/stiffness_entries``) compiled for scalars, and
+``routh``'s quintic, monic form, cos table and branch-free Hurwitz and sector tests, so each loop
+over variants is straight arithmetic that runs in SIMD lanes. The uncertainty set's member order
+is ``uncertainty.UncertaintySet``'s.
 
 The node (one cycle at a time) and the offline replay (every cycle of a bag)
 call these same functions, so their margins agree to the last bit.
@@ -21,23 +22,30 @@ from dataclasses import fields
 import numpy as np
 from numba import njit
 
-from . import dynamics
-
-from . import operating_point
-from .routh import hurwitz5_all, hurwitz10_all, quintic_entries, rotated
-from .operating_point import MIN_SPEED_MPS
+from . import dynamics, operating_point
+from .routh import cos_multiples, hurwitz5_all, monic, quintic_entries, sector_clear
 from .truck import GRAVITY_MPS2, VehicleParams
+from .uncertainty import member_multipliers
 
-__all__ = ["VP_FIELDS", "vehicle_rows", "safe_scan", "robust_worst_zeta", "member_multipliers", "cycle_margins"]
+__all__ = ["VP_FIELDS", "VP_INDEX", "vehicle_rows", "safe_scan", "robust_worst_zeta", "member_multipliers",
+           "cycle_margins"]
 
-VP_FIELDS = tuple(f.name for f in fields(VehicleParams))
-(_M, _I, _A, _B, _H, _RF, _RR, _NF, _NR, _KF, _KR, _CF, _CR, _W, _D, _RHO, _PMAX, _PRET, _EFF,
- _RUB) = range(len(VP_FIELDS))
+# A vehicle row's columns: VehicleParams' field names in sorted order, so the row layout (and the
+# compiled kernels' column constants below, which numba freezes into its cache) does not depend on the
+# order the fields are declared in; each kernel reads a field by its name's index.
+VP_FIELDS = tuple(sorted(f.name for f in fields(VehicleParams)))
+VP_INDEX = {name: i for i, name in enumerate(VP_FIELDS)}
+_M, _I, _A, _B, _H = (VP_INDEX[f] for f in ("mass_kg", "iyy_kg_m2", "a_m", "b_m", "h_m"))
+_RF, _RR, _NR = (VP_INDEX[f] for f in ("r_front_m", "r_rear_m", "n_rear"))
+_KF, _KR, _CF, _CR = (VP_INDEX[f] for f in ("k_front_n_per_m", "k_rear_n_per_m", "c_front_n_s_per_m",
+                                            "c_rear_n_s_per_m"))
+_W, _D, _RHO, _RUB = (VP_INDEX[f] for f in ("tyre_width_m", "tyre_diameter_m", "rho", "rubber_constant_n_per_m2"))
+_SLOW = int(operating_point.Feasibility.BELOW_MIN_SPEED)
 
 _inline = njit(inline="always", error_model="numpy")
 _equilibrium = _inline(operating_point.equilibrium)
 _traction = _inline(operating_point.traction)
-_traction_ok = _inline(operating_point.traction_ok)
+_feasibility = _inline(operating_point.feasibility)
 _slip = _inline(operating_point.slip)
 _speeds = _inline(operating_point.ground_and_wheel_speed)
 _coupling = _inline(dynamics.traction_coupling)
@@ -46,7 +54,8 @@ _stiffness = _inline(dynamics.stiffness_entries)
 
 
 def vehicle_rows(vp: VehicleParams, n: int) -> np.ndarray:
-    """(n, len(VP_FIELDS)) float rows of a VehicleParams whose fields broadcast to (n,)."""
+    """(n, len(VP_FIELDS)) float rows of a VehicleParams whose fields broadcast to (n,); column
+    ``VP_INDEX[name]`` holds field ``name``."""
     return np.ascontiguousarray(np.stack([np.broadcast_to(np.asarray(getattr(vp, f), dtype=np.float64), (n,))
                                           for f in VP_FIELDS], axis=-1))
 
@@ -54,33 +63,18 @@ def vehicle_rows(vp: VehicleParams, n: int) -> np.ndarray:
 @_inline
 def _load_state(v, beta, ax, V, h):
     """Operating point quantities that do not depend on the tyre springs and dampers (docs/model.md §2):
-    (feasible, F_r0, N_f0, N_r0, mu, s, lambda, h_f, h_r). Power is advisory onboard: not checked."""
+    (feasibility bits, F_r0, N_f0, N_r0, mu, mu_max, log_arg, s, lambda, h_f, h_r), the bits those of
+    ``operating_point.feasibility`` at speed V. Power is advisory onboard: not checked. s and lambda are
+    the traction curve's whatever V (a scan varies V over one load state)."""
     m, rho = v[_M], v[_RHO]
     h_f, h_r = h - v[_RF], h - v[_RR]
     F_r, N_f, N_r = _equilibrium(m * GRAVITY_MPS2, m, ax, math.cos(beta), math.sin(beta), v[_A], v[_B], h, h_f,
                                  h_r, rho)
-    ok = (math.isfinite(V) and math.isfinite(beta) and math.isfinite(ax) and math.isfinite(N_f)
-          and math.isfinite(N_r) and N_f > 0.0 and N_r > 0.0)
-    C, mu, log_arg, mu_max = _traction(F_r, N_r if ok else 1.0, v[_NR], v[_RUB], v[_W], v[_D], rho)
-    ok = ok and _traction_ok(mu, mu_max, log_arg)
-    s, lam = _slip(log_arg if ok else 1.0, C)
-    return ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r
-
-
-@_inline
-def _monic(m, I, c, k):
-    """Monic quintic b0..b4 (b5 = 1) of det(M s^2 + C s + K) / s."""
-    a0, a1, a2, a3, a4, a5 = quintic_entries(m, I, c[0], c[1], c[3], c[4], c[5], c[6], c[7], c[8],
-                                             k[0], k[1], k[2], k[3], k[4], k[5])
-    inv5 = 1.0 / a5
-    return a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5
-
-
-@_inline
-def _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
-    """No root with zeta <= z (cos table k_d = cos(d asin z)): the rotated product r is Hurwitz."""
-    r = rotated(b0, b1, b2, b3, b4, 1.0, k1, k2, k3, k4, k5)
-    return hurwitz10_all(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10])
+    loaded_rear = N_r if math.isfinite(N_r) and N_r > 0.0 else 1.0  # stand-in where flagged (as operating_point)
+    C, mu, log_arg, mu_max = _traction(F_r, loaded_rear, v[_NR], v[_RUB], v[_W], v[_D], rho)
+    flags = _feasibility(V, beta, ax, N_f, N_r, mu, mu_max, log_arg)
+    s, lam = _slip(log_arg if (flags | _SLOW) == _SLOW else 1.0, C)
+    return flags, F_r, N_f, N_r, mu, mu_max, log_arg, s, lam, h_f, h_r
 
 
 @njit(cache=True, error_model="numpy")
@@ -89,26 +83,25 @@ def safe_scan(v, beta, speeds, full_pitch, wheel_based, cos_k, clear):
     i.e. p Hurwitz and no root with zeta <= zeta_SM; docs/model.md eqs. 4.8, 4.11) and feasible bar power
     (docs/model.md §7.8). ``wheel_based``: the speeds are wheel-based (omega_r0 r_r, §7.12)."""
     h = v[_H]
-    ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, 0.0, speeds[0], h)
+    _, F_r, N_f, N_r, mu, mu_max, log_arg, s, lam, h_f, h_r = _load_state(v, beta, 0.0, speeds[0], h)
     m, I, a, b, rho, r_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_RR]
     k = _stiffness(v[_KF], v[_KR], a, b, h_f, h_r, rho, mu, mu * h - rho * h_r, N_f, N_r, full_pitch)
     k1, k2, k3, k4, k5 = cos_k[1], cos_k[2], cos_k[3], cos_k[4], cos_k[5]
     for j in range(speeds.shape[0]):
         V = speeds[j]
+        ok = _feasibility(V, beta, 0.0, N_f, N_r, mu, mu_max, log_arg) == 0
         Vg, omega = _speeds(V, r_r, s, wheel_based)
         G, Q, e = _coupling(lam, N_r, r_r, omega, h, h_r, Vg, mu, rho)
         c = _damping(v[_CF], v[_CR], a, b, h, h_f, rho, mu, e, G, Q)
-        b0, b1, b2, b3, b4 = _monic(m, I, c, k)
-        clear[j] = (ok & (V >= MIN_SPEED_MPS) & hurwitz5_all(b0, b1, b2, b3, b4, 1.0)
-                    & _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5))
+        b0, b1, b2, b3, b4 = _monic6(m, I, c, k)
+        clear[j] = ok & hurwitz5_all(b0, b1, b2, b3, b4, 1.0) & sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5)
 
 
-def member_multipliers(levels: np.ndarray) -> np.ndarray:
-    """(4, L^4) multipliers of (front tyre stiffness, rear tyre stiffness, tyre damping, I_yy) of the
-    inner members; ``robust_worst_zeta`` pairs each with every CG-height level (member index
-    ih * L^4 + j)."""
-    grid = np.meshgrid(*([levels] * 4), indexing="ij")
-    return np.ascontiguousarray(np.stack([g.ravel() for g in grid]))
+@_inline
+def _monic6(m, I, c, k):
+    """Monic quintic b0..b4 from C row-major (9) and K's first two columns (6, ``stiffness_entries``)."""
+    return monic(quintic_entries(m, I, c[0], c[1], c[3], c[4], c[5], c[6], c[7], c[8],
+                                  k[0], k[1], k[2], k[3], k[4], k[5]))
 
 
 _LEVEL_FIELDS = 10  # per CG-height level: feasible, h, h_f, h_r, mu, e, G, Q, N_f, N_r
@@ -121,10 +114,10 @@ def _levels_state(v, beta, ax, V, wheel_based, levels, out):
     r_r, rho = v[_RR], v[_RHO]
     for ih in range(levels.shape[0]):
         h = v[_H] * levels[ih]
-        ok, F_r, N_f, N_r, mu, s, lam, h_f, h_r = _load_state(v, beta, ax, V, h)
+        flags, F_r, N_f, N_r, mu, mu_max, log_arg, s, lam, h_f, h_r = _load_state(v, beta, ax, V, h)
         Vg, omega = _speeds(V, r_r, s, wheel_based)
         G, Q, e = _coupling(lam, N_r, r_r, omega, h, h_r, Vg, mu, rho)
-        out[ih, 0] = 1.0 if ok and V >= MIN_SPEED_MPS else 0.0
+        out[ih, 0] = 1.0 if flags == 0 else 0.0
         out[ih, 1], out[ih, 2], out[ih, 3], out[ih, 4], out[ih, 5] = h, h_f, h_r, mu, e
         out[ih, 6], out[ih, 7], out[ih, 8], out[ih, 9] = G, Q, N_f, N_r
 
@@ -134,7 +127,7 @@ def _member_b(m, I, a, b, rho, k_f, k_r, c_f, c_r, h, h_f, h_r, mu, e, G, Q, N_f
     """Monic quintic b0..b4 of a member: tyre stiffness (front, rear), damping and I_yy scaled."""
     c = _damping(c_f * mc, c_r * mc, a, b, h, h_f, rho, mu, e, G, Q)
     k = _stiffness(k_f * mkf, k_r * mkr, a, b, h_f, h_r, rho, mu, e, N_f, N_r, full_pitch)
-    return _monic(m, I * mI, c, k)
+    return _monic6(m, I * mI, c, k)
 
 
 @_inline
@@ -150,7 +143,7 @@ def _member_pass(v, lvl, inner, full_pitch, z, code):
     """Every member at once (one SIMD loop per level): code = 1 usable (feasible, not growing),
     2 growing, 4 has a root with zeta <= z."""
     n_in = inner.shape[1]
-    k1, k2, k3, k4, k5 = _cos_multiples(z)
+    k1, k2, k3, k4, k5 = cos_multiples(z)
     m, I, a, b, rho, k_f, k_r, c_f, c_r = v[_M], v[_I], v[_A], v[_B], v[_RHO], v[_KF], v[_KR], v[_CF], v[_CR]
     kf_m, kr_m, c_m, i_m = inner[0], inner[1], inner[2], inner[3]
     for ih in range(lvl.shape[0]):
@@ -162,7 +155,7 @@ def _member_pass(v, lvl, inner, full_pitch, z, code):
             b0, b1, b2, b3, b4 = _member_b(m, I, a, b, rho, k_f, k_r, c_f, c_r, h, h_f, h_r, mu, e, G, Q, N_f, N_r,
                                            full_pitch, kf_m[j], kr_m[j], c_m[j], i_m[j])
             stable = hurwitz5_all(b0, b1, b2, b3, b4, 1.0)
-            hit = not _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5)
+            hit = not sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5)
             out[j] = np.int8(ok & stable) + np.int8(2) * np.int8(ok & (not stable)) \
                 + np.int8(4) * np.int8(ok & stable & hit)
 
@@ -194,8 +187,8 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, wheel_based, pi
         lo, hi = 0.0, 1.0
         for it in range(iters + 1):
             z = 0.5 * (lo + hi)
-            k1, k2, k3, k4, k5 = _cos_multiples(z)
-            if _sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
+            k1, k2, k3, k4, k5 = cos_multiples(z)
+            if sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
                 lo = z
             else:
                 hi = z
@@ -235,16 +228,6 @@ def _middle(code, bit):
 def _mark_growing(code, growing):
     for i in range(code.shape[0]):
         growing[i] = (code[i] & 2) != 0
-
-
-@_inline
-def _cos_multiples(z):
-    """cos(d phi), d = 1..5, phi = asin(z): cos phi = sqrt(1 - z^2), then Chebyshev's recurrence."""
-    c1 = math.sqrt(1.0 - z * z)
-    c2 = 2.0 * c1 * c1 - 1.0
-    c3 = 2.0 * c1 * c2 - c1
-    c4 = 2.0 * c1 * c3 - c2
-    return c1, c2, c3, c4, 2.0 * c1 * c4 - c3
 
 
 @njit(cache=True, error_model="numpy")

@@ -16,8 +16,9 @@ from numpy.typing import ArrayLike, NDArray
 from .params import SPEED_KINDS
 from .truck import GRAVITY_MPS2, VehicleParams
 
-__all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad", "ground_and_wheel_speed",
-           "SPEED_KINDS", "TRACTION_ASYMPTOTE", "MIN_SPEED_MPS"]
+__all__ = ["Feasibility", "OperatingPoint", "operating_point", "grade_percent_to_rad", "equilibrium", "traction",
+           "feasibility", "slip", "ground_and_wheel_speed", "SPEED_KINDS", "TRACTION_ASYMPTOTE",
+           "MIN_SPEED_MPS"]
 
 TRACTION_ASYMPTOTE = 1.02  # Zoz-Brixius: mu_g(s) = 1.02 (1 - e^(-C s)) + rho
 MIN_SPEED_MPS = 0.1  # below this the slip model (omega -> 0) is not defined
@@ -70,20 +71,29 @@ def traction(F_r, N_r, n_rear, rubber_constant, width, diameter, rho):
     return C, mu, log_arg, mu_max
 
 
-def traction_ok(mu, mu_max, log_arg):
-    """mu_r0 is on the traction curve (below its maximum, with a real slip)."""
-    return (mu <= mu_max) & (log_arg > 0)
+# Feasibility bits as plain ints (the compiled kernels see them as constants)
+_FRONT, _REAR = int(Feasibility.FRONT_WHEEL_LIFT), int(Feasibility.REAR_WHEEL_LIFT)
+_TRACTION, _INVALID, _SLOW = int(Feasibility.TRACTION_LIMIT), int(Feasibility.INVALID_INPUT), \
+    int(Feasibility.BELOW_MIN_SPEED)
+
+
+def feasibility(V, beta, ax, N_f, N_r, mu, mu_max, log_arg):
+    """Feasibility bits bar the power check (docs/model.md §2 checks, eqs. 2.15-2.16): a non-finite input or
+    load (INVALID_INPUT); then, for finite ones, a wheel lift (N <= 0), speed below MIN_SPEED_MPS and, where
+    both axles carry load, mu_r0 off the traction curve. ``mu``, ``mu_max``, ``log_arg``: ``traction`` at
+    N_r0 (any positive stand-in where N_r0 <= 0: those are flagged here without it). 0: feasible."""
+    finite = np.isfinite(V) & np.isfinite(beta) & np.isfinite(ax) & np.isfinite(N_f) & np.isfinite(N_r)
+    loaded = finite & (N_f > 0.0) & (N_r > 0.0)
+    on_curve = (mu <= mu_max) & (log_arg > 0)  # below the traction curve's maximum, with a real slip
+    return (_FRONT * (finite & (N_f <= 0.0)) | _REAR * (finite & (N_r <= 0.0))
+            | _TRACTION * (loaded & np.logical_not(on_curve))
+            | _INVALID * np.logical_not(finite) | _SLOW * (finite & (V < MIN_SPEED_MPS)))
 
 
 def slip(log_arg, C):
     """s_r0 from mu_g(s) = mu_r0 and lambda_r = dmu/ds at s_r0 (docs/model.md eqs. 2.12-2.13)."""
     s = -np.log(log_arg) / C
     return s, TRACTION_ASYMPTOTE * C * np.exp(-C * s)
-
-
-def wheel_speed(V, r_r, s):
-    """omega_r0 = V / (r_r (1 - s_r0)) (docs/model.md eq. 2.14)."""
-    return V / (r_r * (1.0 - s))
 
 
 def ground_and_wheel_speed(speed, r_r, s, wheel_based):
@@ -93,7 +103,7 @@ def ground_and_wheel_speed(speed, r_r, s, wheel_based):
     omega_r0 = V0 / r_r and the truck's ground speed V = omega_r0 r_r (1 - s)."""
     if wheel_based:
         return speed * (1.0 - s), speed / r_r
-    return speed, speed / (r_r * (1.0 - s))  # eq. 2.14 (wheel_speed; written out for numba)
+    return speed, speed / (r_r * (1.0 - s))  # eq. 2.14
 
 
 def grade_percent_to_rad(grade_percent: ArrayLike) -> NDArray[np.float64]:
@@ -124,8 +134,6 @@ class OperatingPoint:
         return self.speed_mps.shape
 
 
-
-
 def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike,
                     accel_mps2: ArrayLike = 0.0, *, power_includes_slip: bool = True,
                     speed_kind: str = "ground") -> OperatingPoint:
@@ -147,36 +155,24 @@ def operating_point(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLik
     h_f, h_r = h - r_f, h - r_r
     cb, sb = np.cos(beta), np.sin(beta)
     F_r, N_f, N_r = equilibrium(W, m, ax, cb, sb, a, b, h, h_f, h_r, rho)
-
-    finite = np.isfinite(V) & np.isfinite(beta) & np.isfinite(ax) & np.isfinite(N_f) & np.isfinite(N_r)
-    invalid = ~finite
-    slow = finite & ~(V >= MIN_SPEED_MPS)
-    front_lift = finite & ~(N_f > 0)
-    rear_lift = finite & ~(N_r > 0)
-    ok_load = finite & ~front_lift & ~rear_lift
-
-    # Zoz-Brixius traction per rear tyre, only where the rear axle carries load.
-    N_r_safe = np.where(ok_load, N_r, 1.0)
-    C, mu, log_arg, mu_max = traction(F_r, N_r_safe, vp.n_rear, vp.rubber_constant_n_per_m2, vp.tyre_width_m,
+    # Zoz-Brixius traction per rear tyre; where the rear axle carries no load a stand-in keeps it finite.
+    loaded_rear = np.where(np.isfinite(N_r) & (N_r > 0), N_r, 1.0)
+    C, mu, log_arg, mu_max = traction(F_r, loaded_rear, vp.n_rear, vp.rubber_constant_n_per_m2, vp.tyre_width_m,
                                       vp.tyre_diameter_m, rho)
-    traction_limit = ok_load & ~traction_ok(mu, mu_max, log_arg)
-    ok = ok_load & ~traction_limit & ~invalid & ~slow
+    flags = feasibility(V, beta, ax, N_f, N_r, mu, mu_max, log_arg).astype(np.uint8)
+    ok_load = (flags & np.uint8(Feasibility.FRONT_WHEEL_LIFT | Feasibility.REAR_WHEEL_LIFT
+                                | Feasibility.INVALID_INPUT)) == 0  # both axles carry load: mu, C exist
+    ok = flags == 0
     s, lam = slip(np.where(ok, log_arg, 1.0), C)
     V, omega = ground_and_wheel_speed(V, r_r, s, speed_kind == "wheel")
     # P_r0 = F_r0 r_r omega_r0 / eta (with slip) or F_r0 V / eta (without); docs/model.md eqs. 2.17, 2.17b, §7.2.
     # With a wheel-based speed V0, r_r omega_r0 = V0: the power check is F_r0 V0, whatever the slip.
+    # Checked only where every other check passes; onboard it is advisory (stability.blocking_flags).
     power = F_r * (r_r * omega if power_includes_slip else V) / vp.efficiency
     over_drive = power > vp.power_max_w
     retard_max = np.asarray(vp.retarding_power_max_w, dtype=np.float64)
     over_retard = (retard_max > 0) & (-power > retard_max)
-    power_limit = ok & (over_drive | over_retard)
-
-    flags = (front_lift * np.uint8(Feasibility.FRONT_WHEEL_LIFT)
-             | rear_lift * np.uint8(Feasibility.REAR_WHEEL_LIFT)
-             | traction_limit * np.uint8(Feasibility.TRACTION_LIMIT)
-             | power_limit * np.uint8(Feasibility.POWER_LIMIT)
-             | invalid * np.uint8(Feasibility.INVALID_INPUT)
-             | slow * np.uint8(Feasibility.BELOW_MIN_SPEED)).astype(np.uint8)
+    flags |= ((ok & (over_drive | over_retard)) * np.uint8(Feasibility.POWER_LIMIT)).astype(np.uint8)
     nan = np.nan
     bc = lambda x: x if np.shape(x) == shape else np.broadcast_to(x, shape)  # noqa: E731
     return OperatingPoint(

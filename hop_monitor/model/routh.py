@@ -9,7 +9,8 @@ whose roots are the 5-state eigenvalues. Then
   r_n = sum_{i+j=n} a_i a_j cos((i - j) phi).  (Rotating by +-phi sends a
   root with zeta <= zeta_SM, and only such a root, into the closed right half.)
 
-Both tests are Routh arrays on the monic coefficients.
+Both tests are Routh arrays on the monic coefficients (``monic``), the rotation's cos table
+comes from ``cos_multiples`` and the sector test is ``sector_clear``: each exists once, here.
 Classes match ``stability.StabilityClass``: 0 stable, 1 potentially
 unstable, 2 unstable. Roots exactly on a boundary are measure-zero; near one
 the two routes may differ, and the cross-check reports how near.
@@ -22,8 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["quintic", "quintic_entries", "classify_one", "classify_batch", "worst_zeta", "cos_table", "rotated",
-           "hurwitz5_all", "hurwitz10_all"]
+__all__ = ["quintic", "quintic_entries", "monic", "cos_multiples", "cos_table", "rotated", "hurwitz5", "hurwitz10",
+           "hurwitz5_all", "hurwitz10_all", "sector_clear", "classify_one", "classify_batch", "worst_zeta"]
 
 
 @njit(cache=True, inline="always")
@@ -51,6 +52,21 @@ def quintic_entries(m, I, C11, C12, C21, C22, C23, C31, C32, C33, K11, K12, K21,
 def quintic(m, I, C, K):
     """Coefficients a0..a5 of p(s) = det(M s^2 + C s + K) / s; C, K flat row-major (9,)."""
     return quintic_entries(m, I, C[0], C[1], C[3], C[4], C[5], C[6], C[7], C[8], K[0], K[1], K[3], K[4], K[6], K[7])
+
+
+@njit(cache=True, inline="always")
+def monic(a):
+    """b0..b4 of p / a5 (b5 = 1) from a = (a0..a5): the Routh test is scale-invariant, this only keeps the r_n
+    of the rotated product (degree 10) moderate. a5 = m^2 I_yy > 0, so each b_k has the sign of a_k."""
+    inv5 = 1.0 / a[5]
+    return a[0] * inv5, a[1] * inv5, a[2] * inv5, a[3] * inv5, a[4] * inv5
+
+
+@njit(cache=True, inline="always")
+def cos_multiples(z):
+    """cos(d phi), d = 1..5, phi = asin(z): the rotation's cos table (docs/model.md §4.1) for sector zeta <= z."""
+    phi = math.asin(z)
+    return math.cos(phi), math.cos(2 * phi), math.cos(3 * phi), math.cos(4 * phi), math.cos(5 * phi)
 
 
 def _routh_source(n: int, name: str, branch_free: bool = False) -> str:
@@ -99,40 +115,48 @@ def _product_source() -> str:
 
 
 _ns: dict = {}
-exec(_routh_source(5, "_hurwitz5"), _ns)  # noqa: S102 - generated from the Routh recursion above
-exec(_routh_source(10, "_hurwitz10"), _ns)  # noqa: S102
+exec(_routh_source(5, "hurwitz5"), _ns)  # noqa: S102 - generated from the Routh recursion above
+exec(_routh_source(10, "hurwitz10"), _ns)  # noqa: S102
 exec(_routh_source(5, "hurwitz5_all", branch_free=True), _ns)  # noqa: S102
 exec(_routh_source(10, "hurwitz10_all", branch_free=True), _ns)  # noqa: S102
 exec(_product_source(), _ns)  # noqa: S102
-_hurwitz5 = njit(cache=False, inline="always")(_ns["_hurwitz5"])
-_hurwitz10 = njit(cache=False, inline="always")(_ns["_hurwitz10"])
-_rotated = njit(cache=False, inline="always")(_ns["_rotated"])
-rotated = _rotated
+# The Hurwitz tests of degree 5 (p) and 10 (the rotated product r), each from the one Routh recursion in two
+# compiled forms: early-exit (one polynomial at a time: the study's grid loop) and branch-free (loops over
+# many polynomials in SIMD lanes: the monitor's margins). Both give the same answer on every input.
+hurwitz5 = njit(cache=False, inline="always")(_ns["hurwitz5"])
+hurwitz10 = njit(cache=False, inline="always")(_ns["hurwitz10"])
 hurwitz5_all = njit(cache=False, inline="always")(_ns["hurwitz5_all"])
 hurwitz10_all = njit(cache=False, inline="always")(_ns["hurwitz10_all"])
+rotated = njit(cache=False, inline="always")(_ns["_rotated"])
+rotated.__doc__ = "r_0..r_10 of r(w) = q(w) conj(q)(w), q(w) = p(w e^{j phi}), from monic b0..b5 and k_d = cos(d phi)."
+
+
+@njit(cache=True, inline="always")
+def sector_clear(b0, b1, b2, b3, b4, k1, k2, k3, k4, k5):
+    """No root of the monic quintic has zeta <= z (k_d = cos(d asin z), ``cos_multiples``): the rotated
+    product r is Hurwitz (docs/model.md §4.1). Branch-free."""
+    r = rotated(b0, b1, b2, b3, b4, 1.0, k1, k2, k3, k4, k5)
+    return hurwitz10_all(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10])
 
 
 @njit(cache=True)
 def classify_one(m, I, C, K, cos_k):
-    """Class of one case (0 stable, 1 potentially unstable, 2 unstable)."""
-    a0, a1, a2, a3, a4, a5 = quintic(m, I, C, K)
-    if not a0 > 0.0:  # a real root at or right of 0
+    """Class of one case (0 stable, 1 potentially unstable, 2 unstable); cos_k = ``cos_table(zeta_SM)``."""
+    b0, b1, b2, b3, b4 = monic(quintic(m, I, C, K))
+    if not b0 > 0.0:  # a real root at or right of 0
         return 2
-    # monic: the Routh test is scale-invariant, this only keeps the r_n magnitudes moderate
-    inv5 = 1.0 / a5
-    b0, b1, b2, b3, b4 = a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5
-    if not _hurwitz5(b0, b1, b2, b3, b4, 1.0):
+    if not hurwitz5(b0, b1, b2, b3, b4, 1.0):
         return 2
-    r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(b0, b1, b2, b3, b4, 1.0, cos_k[1], cos_k[2],
-                                                           cos_k[3], cos_k[4], cos_k[5])
-    if _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10):
+    r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = rotated(b0, b1, b2, b3, b4, 1.0, cos_k[1], cos_k[2],
+                                                          cos_k[3], cos_k[4], cos_k[5])
+    if hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10):
         return 0
     return 1
 
 
 def cos_table(zeta_sm: float) -> np.ndarray:
-    phi = math.asin(zeta_sm)
-    return np.cos(np.arange(6) * phi)
+    """(6,) cos(d asin zeta_SM), d = 0..5 (``cos_multiples`` with cos 0 = 1 in front)."""
+    return np.array((1.0,) + cos_multiples(zeta_sm))
 
 
 @njit(cache=True)
@@ -152,25 +176,15 @@ def classify_batch(mass_diag: np.ndarray, damping: np.ndarray, stiffness: np.nda
     return out.reshape(shape)
 
 
-@njit(cache=True, inline="always")
-def _sector_hit(B, k, k1, k2, k3, k4, k5):
-    """Member k has a root with zeta <= z (z = sin phi, k_d = cos(d phi))."""
-    r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10 = _rotated(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0,
-                                                           k1, k2, k3, k4, k5)
-    return not _hurwitz10(r0, r1, r2, r3, r4, r5, r6, r7, r8, r9, r10)
-
-
 @njit(cache=True)
 def _worst_zeta(m, I, C, K, iters, hi0, unstable):
     n = m.shape[0]
-    B = np.empty((n, 6))
+    B = np.empty((n, 5))
     cand = np.empty(n, dtype=np.int64)
     n_c = 0
     for k in range(n):
-        a0, a1, a2, a3, a4, a5 = quintic(m[k], I[k], C[k], K[k])
-        inv5 = 1.0 / a5
-        B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], B[k, 5] = a0 * inv5, a1 * inv5, a2 * inv5, a3 * inv5, a4 * inv5, 1.0
-        if not (a0 > 0.0 and _hurwitz5(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0)):
+        B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4] = monic(quintic(m[k], I[k], C[k], K[k]))
+        if not (B[k, 0] > 0.0 and hurwitz5(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], 1.0)):
             unstable[k] = True
         else:
             cand[n_c] = k
@@ -184,12 +198,11 @@ def _worst_zeta(m, I, C, K, iters, hi0, unstable):
     for it in range(iters + 1):
         if it > 0 or not (0.0 < z < 1.0):
             z = 0.5 * (lo + hi)
-        phi = math.asin(z)
-        k1, k2, k3, k4, k5 = math.cos(phi), math.cos(2 * phi), math.cos(3 * phi), math.cos(4 * phi), math.cos(5 * phi)
+        k1, k2, k3, k4, k5 = cos_multiples(z)
         n_hit = 0
         for j in range(n_c):
             k = cand[j]
-            if _sector_hit(B, k, k1, k2, k3, k4, k5):
+            if not sector_clear(B[k, 0], B[k, 1], B[k, 2], B[k, 3], B[k, 4], k1, k2, k3, k4, k5):
                 cand[n_hit] = k  # keep only the members at or below z
                 n_hit += 1
         if n_hit > 0:

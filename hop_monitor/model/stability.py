@@ -17,10 +17,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from .dynamics import Matrices, eigenvalues, matrices, state_matrix
 from .operating_point import Feasibility, OperatingPoint, operating_point
+from .params import spec
 from .truck import VehicleParams
 
 __all__ = ["StabilityClass", "DiagnosticLevel", "ModelOptions", "Verdict", "Prepared", "damping_ratio",
-           "undamped_criteria", "classify", "prepare", "finish", "evaluate", "ZERO_ROOT_TOL"]
+           "undamped_entries", "undamped_criteria", "classify", "prepare", "finish", "evaluate", "ZERO_ROOT_TOL"]
 
 # |s| below this (1/s) is the rigid-body zero root, never a mode.
 ZERO_ROOT_TOL = 1e-9
@@ -48,23 +49,37 @@ class DiagnosticLevel(enum.IntEnum):
     STALE = 3
 
 
+# ModelOptions field -> the parameter it comes from (model/params.py declares its default and range)
+_OPTION_PARAMS = {"zeta_sm": "monitor.zeta_sm", "full_pitch": "monitor.full_pitch_equation",
+                  "power_includes_slip": "monitor.power_check_includes_slip", "speed_kind": "input.speed_kind"}
+_ALL_BITS = np.uint8(0xFF)
+_ALL_BUT_POWER = np.uint8(~Feasibility.POWER_LIMIT & 0xFF)
+
+
 @dataclass(frozen=True)
 class ModelOptions:
-    """Model switches and the verdict threshold."""
+    """Model switches and the verdict threshold; defaults are the parameter schema's (``_OPTION_PARAMS``)."""
 
-    zeta_sm: float = 0.05
-    full_pitch: bool = True  # the full pitch equation (docs/model.md eq. 3.8, §7.6): the rigorous form
-    power_includes_slip: bool = True
+    zeta_sm: float = spec("monitor.zeta_sm").default
+    # the full pitch equation (docs/model.md eq. 3.8, §7.6): the rigorous form
+    full_pitch: bool = spec("monitor.full_pitch_equation").default
+    power_includes_slip: bool = spec("monitor.power_check_includes_slip").default
     power_limit_infeasible: bool = True  # study: True; onboard the power check is advisory
-    speed_kind: str = "ground"  # the speed given is the ground speed, or the wheel-based omega_r0 r_r (§7.12)
+    # the speed given is the ground speed, or the wheel-based omega_r0 r_r (§7.12)
+    speed_kind: str = spec("input.speed_kind").default
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], **changes: Any) -> "ModelOptions":
-        opts = cls(zeta_sm=float(params["monitor.zeta_sm"]),
-                   full_pitch=bool(params["monitor.full_pitch_equation"]),
-                   power_includes_slip=bool(params["monitor.power_check_includes_slip"]),
-                   speed_kind=str(params.get("input.speed_kind", "ground")))
+        value = lambda name: params.get(_OPTION_PARAMS[name], spec(_OPTION_PARAMS[name]).default)  # noqa: E731
+        opts = cls(zeta_sm=float(value("zeta_sm")), full_pitch=bool(value("full_pitch")),
+                   power_includes_slip=bool(value("power_includes_slip")), speed_kind=str(value("speed_kind")))
         return opts if not changes else cls(**{**opts.__dict__, **changes})
+
+    @property
+    def blocking_flags(self) -> np.uint8:
+        """The Feasibility bits that make a case infeasible: all, or all but POWER_LIMIT where the power
+        check is advisory (onboard: the truck *is* at that speed)."""
+        return _ALL_BITS if self.power_limit_infeasible else _ALL_BUT_POWER
 
 
 @dataclass(frozen=True)
@@ -107,13 +122,18 @@ def damping_ratio(s: ArrayLike) -> NDArray[np.float64]:
     return np.where(nonzero, -s.real / np.where(nonzero, mag, 1.0), np.nan)
 
 
+def undamped_entries(k11, k12, k21, k22, m, I):
+    """D and H_hat (docs/model.md eqs. 4.3-4.4) from K's entries, m and I_yy: plain arithmetic on floats
+    or arrays alike (``undamped_criteria`` and the study's compiled grid loop call this very function)."""
+    t = k11 / m - k22 / I
+    return t * t + 4.0 * k21 * k12 / (m * I), k12 * k21
+
+
 def undamped_criteria(mx: Matrices) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """D and H_hat of docs/model.md eqs. 4.3-4.4 from K (C dropped)."""
     K = mx.stiffness
-    m, I = mx.mass_diag[..., 0], mx.mass_diag[..., 1]
-    k11, k12, k21, k22 = K[..., 0, 0], K[..., 0, 1], K[..., 1, 0], K[..., 1, 1]
-    D = (k11 / m - k22 / I) ** 2 + 4.0 * k21 * k12 / (m * I)
-    return D, k12 * k21
+    return undamped_entries(K[..., 0, 0], K[..., 0, 1], K[..., 1, 0], K[..., 1, 1], mx.mass_diag[..., 0],
+                            mx.mass_diag[..., 1])
 
 
 def classify(eig: NDArray[np.complex128], zeta_sm: float) -> dict[str, NDArray[Any]]:
@@ -170,17 +190,6 @@ class Prepared:
         return Prepared(op, mx, self.A[index], self.D[index], self.H_hat[index], self.flags[index],
                         self.feasible[index], self.options)
 
-    def fast_class(self) -> NDArray[np.int8]:
-        """Class by the eigenvalue-free Routh-Hurwitz route (``routh``); INFEASIBLE where not feasible."""
-        from .routh import classify_batch
-
-        out = np.full(self.feasible.shape, StabilityClass.INFEASIBLE, dtype=np.int8)
-        f = self.feasible
-        if np.any(f):
-            out[f] = classify_batch(self.mx.mass_diag[f], self.mx.damping[f], self.mx.stiffness[f],
-                                    self.options.zeta_sm)
-        return out
-
     def worst_margin(self, hint_zeta: float = math.nan) -> float:
         """Least margin over the feasible cases: bisection on the Hurwitz test for the non-growing
         ones, eigenvalues for the growing ones (whose margins are below any non-growing one)."""
@@ -207,8 +216,7 @@ def prepare(vp: VehicleParams, speed_mps: ArrayLike, grade_rad: ArrayLike, accel
     flags = op.flags.copy()
     finite_A = np.all(np.isfinite(A), axis=(-2, -1))
     flags |= np.where(finite_A | (flags != 0), 0, Feasibility.INVALID_INPUT).astype(np.uint8)
-    blocking = np.uint8(~Feasibility.POWER_LIMIT & 0xFF) if not options.power_limit_infeasible else np.uint8(0xFF)
-    feasible = ((flags & blocking) == 0) & finite_A
+    feasible = ((flags & options.blocking_flags) == 0) & finite_A
     return Prepared(op, mx, A, D, H_hat, flags, feasible, options)
 
 

@@ -17,37 +17,40 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigError
 from .params import TRUCK_PARAMS, default_config_path, load_params_file
 
-__all__ = ["TruckDescription", "VehicleParams", "GRAVITY_MPS2", "load_truck", "default_truck"]
+__all__ = ["TruckDescription", "VehicleParams", "FloatOrArray", "GRAVITY_MPS2", "load_truck", "default_truck"]
 
 GRAVITY_MPS2 = 9.81  # docs/model.md eq. 1.1
+
+FloatOrArray = float | NDArray[np.float64]  # one case, or a batch that broadcasts with the others
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """The truck at one payload, SI units (docs/model.md §1). Fields broadcast."""
+    """The truck at one payload, SI units (docs/model.md §1). Fields broadcast. Code reads the fields by
+    name, never by position (``margins.VP_INDEX``), so their order here carries no meaning."""
 
-    mass_kg: Any
-    iyy_kg_m2: Any
-    a_m: Any  # front axle -> CG
-    b_m: Any  # CG -> rear axle
-    h_m: Any  # CG height
-    r_front_m: Any
-    r_rear_m: Any
-    n_front: Any
-    n_rear: Any
-    k_front_n_per_m: Any  # axle totals k_f = n_f k_tf
-    k_rear_n_per_m: Any
-    c_front_n_s_per_m: Any  # axle totals c_f = n_f c_tf
-    c_rear_n_s_per_m: Any
-    tyre_width_m: Any
-    tyre_diameter_m: Any
-    rho: Any  # rolling resistance coefficient
-    power_max_w: Any
-    retarding_power_max_w: Any  # 0: unlimited
-    efficiency: Any
-    rubber_constant_n_per_m2: Any
+    mass_kg: FloatOrArray
+    iyy_kg_m2: FloatOrArray
+    a_m: FloatOrArray  # front axle -> CG
+    b_m: FloatOrArray  # CG -> rear axle
+    h_m: FloatOrArray  # CG height
+    r_front_m: FloatOrArray
+    r_rear_m: FloatOrArray
+    n_front: FloatOrArray
+    n_rear: FloatOrArray
+    k_front_n_per_m: FloatOrArray  # axle totals k_f = n_f k_tf
+    k_rear_n_per_m: FloatOrArray
+    c_front_n_s_per_m: FloatOrArray  # axle totals c_f = n_f c_tf
+    c_rear_n_s_per_m: FloatOrArray
+    tyre_width_m: FloatOrArray
+    tyre_diameter_m: FloatOrArray
+    rho: FloatOrArray  # rolling resistance coefficient
+    power_max_w: FloatOrArray
+    retarding_power_max_w: FloatOrArray  # 0: unlimited
+    efficiency: FloatOrArray
+    rubber_constant_n_per_m2: FloatOrArray
 
-    def replace(self, **changes: Any) -> "VehicleParams":
+    def replace(self, **changes: FloatOrArray) -> "VehicleParams":
         return replace(self, **changes)
 
     def as_arrays(self) -> "VehicleParams":

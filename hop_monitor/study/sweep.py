@@ -30,18 +30,20 @@ import yaml
 from numba import njit
 from numpy.typing import ArrayLike
 
-from ..model.dynamics import matrices
 from ..errors import ConfigError
-from ..model.routh import classify_one, cos_table
+from ..model import stability
+from ..model.dynamics import matrices
 from ..model.operating_point import MIN_SPEED_MPS, SPEED_KINDS, Feasibility, grade_percent_to_rad, operating_point
-from ..model.params import TRUCK_PARAMS, default_config_path, validate_value
+from ..model.params import MAX_PAYLOAD_FRACTION, TRUCK_PARAMS, default_config_path, spec, validate_value
+from ..model.routh import classify_one, cos_table
 from ..model.stability import ModelOptions, StabilityClass, evaluate
-from ..staging import clear_stage
 from ..model.truck import TruckDescription, VehicleParams, load_truck
+from ..staging import clear_stage
 
-__all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "Grid", "Scenario",
-           "load_grid", "default_grid_path", "preset_grid_path", "run_sweep", "chunk_result", "chunk_operating_points",
-           "scenario_params", "SweepResult", "choices"]
+__all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "CHUNK_SCHEMA", "FLAGS",
+           "Grid", "Scenario", "ChunkResult", "load_grid", "default_grid_path", "preset_grid_path", "run_sweep",
+           "chunk_result", "chunk_operating_points", "write_chunk", "read_chunk", "scenario_params", "SweepResult",
+           "choices"]
 
 # Axis order of every case index: the chunk axes first (grade, speed), then the operating-point
 # axes, then the inner (classifier) axes. AXES is the order with the percent / km/h axis names; a
@@ -67,6 +69,13 @@ PRESETS = {"thesis": "reference_grid.yaml", "physical": "physical_grid.yaml"}
 # Version of what a chunk means (grid axes and units, model block, truck block): part of the resume
 # fingerprint and of the manifest, so chunks written under another version are refused by --resume.
 GRID_SCHEMA = 2
+# Version of a chunk file's layout (``ChunkResult``, ``write_chunk``/``read_chunk``): in the resume fingerprint,
+# the manifest and every chunk file. A resume over chunks of another layout is refused (manifest) or
+# recomputes the chunk (a chunk file), never read into the wrong fields. 1: the untyped files before it.
+CHUNK_SCHEMA = 2
+# The feasibility checks a study counts, in the order of ``ChunkResult.flag_counts``
+FLAGS = (Feasibility.FRONT_WHEEL_LIFT, Feasibility.REAR_WHEEL_LIFT, Feasibility.TRACTION_LIMIT,
+         Feasibility.POWER_LIMIT, Feasibility.INVALID_INPUT, Feasibility.BELOW_MIN_SPEED)
 
 
 @dataclass(frozen=True)
@@ -125,7 +134,7 @@ class Grid:
 
     def fingerprint(self, truck: TruckDescription, options: ModelOptions) -> str:
         h = hashlib.sha256()
-        h.update(repr((GRID_SCHEMA, self.zeta_sm, truck, options)).encode())
+        h.update(repr((GRID_SCHEMA, CHUNK_SCHEMA, self.zeta_sm, truck, options)).encode())
         for name, sc in self.scenarios.items():
             h.update(name.encode() + repr(sc.payload_t).encode())
             for a in sc.names:  # the names carry the units: 9.1 deg is not 9.1 %
@@ -220,8 +229,8 @@ def _number(value: Any, what: str, where: str) -> float:
 def load_grid(path: str | Path | None = None, truck: TruckDescription | None = None) -> Grid:
     """Read a grid YAML (see config/reference_grid.yaml); every parameter named and checked.
 
-    With ``truck``, payloads beyond 1.5 x its capacity (where the monitor clips) and CG positions
-    outside its wheelbase are refused too."""
+    With ``truck``, payloads beyond MAX_PAYLOAD_FRACTION x its capacity (where the monitor clips) and CG
+    positions outside its wheelbase are refused too."""
     path = Path(path) if path is not None else default_grid_path()
     try:
         doc = yaml.safe_load(path.read_text())
@@ -236,18 +245,19 @@ def load_grid(path: str | Path | None = None, truck: TruckDescription | None = N
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(map(str, unknown)))} "
                           "(known: zeta_sm, model, truck, parameters, scenarios)")
-    zeta_sm = _number(doc.get("zeta_sm", 0.05), "zeta_sm", where)
-    if not 0 < zeta_sm < 0.5:
-        raise ConfigError(f"{where}: zeta_sm = {zeta_sm} is out of range: allowed (0, 0.5)")
-    model = _model_block(doc.get("model"), where)
-    truck_over = _truck_block(doc.get("truck"), where)
+    zeta = spec("monitor.zeta_sm")
+    zeta_sm = _number(doc.get("zeta_sm", zeta.default), "zeta_sm", where)
+    if not zeta.lo < zeta_sm < zeta.hi:  # open at both ends: zeta_SM = 0 would warn of nothing
+        raise ConfigError(f"{where}: zeta_sm = {zeta_sm} is out of range: allowed ({zeta.lo:g}, {zeta.hi:g})")
+    model = _MODEL_BLOCK.read(doc.get("model"), where)
+    truck_over = _TRUCK_BLOCK.read(doc.get("truck"), where)
     if truck is not None:
         truck = _truck_with(truck, truck_over, where)
     common = doc.get("parameters") or {}
     if not isinstance(common, Mapping):
         raise ConfigError(f"{where}: 'parameters:' must be a mapping of parameter: value")
     common = dict(common)
-    cap_t = None if truck is None else 1.5 * truck.payload_capacity_kg / 1000.0
+    cap_t = None if truck is None else MAX_PAYLOAD_FRACTION * truck.payload_capacity_kg / 1000.0
     known = tuple(GRADE_AXES) + tuple(SPEED_AXES) + AXES[2:]
     scenarios = {}
     for name, sc in doc["scenarios"].items():
@@ -259,7 +269,8 @@ def load_grid(path: str | Path | None = None, truck: TruckDescription | None = N
             raise ConfigError(f"{where}: scenario '{name}' needs payload_t")
         payload = _number(sc.pop("payload_t"), f"scenario '{name}' payload_t", where)
         if payload < 0 or (cap_t is not None and payload > cap_t):
-            allowed = f"[0, {cap_t:g}] t (1.5 x the capacity of truck {truck.id})" if cap_t is not None else ">= 0 t"
+            allowed = (f"[0, {cap_t:g}] t ({MAX_PAYLOAD_FRACTION:g} x the capacity of truck {truck.id})"
+                       if cap_t is not None else ">= 0 t")
             raise ConfigError(f"{where}: scenario '{name}' payload_t = {payload:g} t is out of range: allowed {allowed}")
         # a scenario's value replaces the common one, also across units (speed_mph replaces speed_kmh)
         merged = {**common, **sc}
@@ -304,43 +315,52 @@ def load_grid(path: str | Path | None = None, truck: TruckDescription | None = N
     return Grid(zeta_sm, scenarios, str(path), model, truck_over)
 
 
-def _model_block(block: Any, where: str) -> dict[str, Any]:
-    """The grid file's ``model:`` block, checked: {speed_kind: ground|wheel, full_pitch: bool,
-    power_check_includes_slip: bool}, each optional."""
-    if block is None:
-        return {}
-    if not isinstance(block, Mapping):
-        raise ConfigError(f"{where}: 'model:' must be a mapping (e.g. {{speed_kind: wheel, full_pitch: true}})")
-    bad = set(block) - set(MODEL_KEYS)
-    if bad:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(sorted(map(str, bad)))} in 'model:' "
-                          f"(known: {', '.join(MODEL_KEYS)})")
-    out = {}
-    for key, value in block.items():
-        allowed = MODEL_KEYS[key][1]
-        ok = value in allowed and isinstance(value, bool) == isinstance(allowed[0], bool)
-        if not ok:
-            text = "true or false" if isinstance(allowed[0], bool) else "one of " + ", ".join(allowed)
-            raise ConfigError(f"{where}: model.{key} = {value!r} is not allowed: expected {text}")
-        out[key] = value
-    return out
+@dataclass(frozen=True)
+class _OverrideBlock:
+    """A grid file's block of overrides (``model:``, ``truck:``): a mapping of known keys, each value checked."""
+
+    name: str  # the block's key in the grid file
+    shape: str  # what it must be, for "'name:' must be ..."
+    unknown: str  # what an unknown key is called, for "unknown ... in 'name:'"
+    known_hint: str  # the keys it knows, in words
+    keys: tuple[str, ...]
+    check: Callable[[str, Any, str], Any]  # (key, value, where) -> the checked value, or ConfigError
+
+    def read(self, block: Any, where: str) -> dict[str, Any]:
+        if block is None:
+            return {}
+        if not isinstance(block, Mapping):
+            raise ConfigError(f"{where}: '{self.name}:' must be {self.shape}")
+        bad = set(block) - set(self.keys)
+        if bad:
+            raise ConfigError(f"{where}: unknown {self.unknown} {', '.join(sorted(map(str, bad)))} in '{self.name}:' "
+                              f"({self.known_hint})")
+        return {key: self.check(key, value, where) for key, value in block.items()}
 
 
-def _truck_block(block: Any, where: str) -> dict[str, Any]:
-    """The grid file's ``truck:`` block: truck parameters (names as in the params file, without 'truck.')
-    that the study uses instead of the params file's, each checked against its range."""
-    if block is None:
-        return {}
-    if not isinstance(block, Mapping):
-        raise ConfigError(f"{where}: 'truck:' must be a mapping of truck parameter: value (e.g. {{power_max_w: 1864250.0}})")
-    bad = set(block) - set(_TRUCK_FIELDS)
-    if bad:
-        raise ConfigError(f"{where}: unknown truck parameter(s) {', '.join(sorted(map(str, bad)))} in 'truck:' "
-                          "(names as in the truck params file without 'truck.', e.g. power_max_w)")
-    return {k: validate_value(f"truck.{k}", v, source=where) for k, v in block.items()}
+def _model_value(key: str, value: Any, where: str) -> Any:
+    allowed = MODEL_KEYS[key][1]
+    if not (value in allowed and isinstance(value, bool) == isinstance(allowed[0], bool)):
+        text = "true or false" if isinstance(allowed[0], bool) else "one of " + ", ".join(allowed)
+        raise ConfigError(f"{where}: model.{key} = {value!r} is not allowed: expected {text}")
+    return value
+
+
+# {speed_kind: ground|wheel, full_pitch: bool, power_check_includes_slip: bool}, each optional
+_MODEL_BLOCK = _OverrideBlock("model", "a mapping (e.g. {speed_kind: wheel, full_pitch: true})", "key(s)",
+                              f"known: {', '.join(MODEL_KEYS)}", tuple(MODEL_KEYS), _model_value)
+# truck parameters (names as in the params file, without 'truck.') that the study uses instead of the
+# params file's, each checked against its range
+_TRUCK_BLOCK = _OverrideBlock("truck", "a mapping of truck parameter: value (e.g. {power_max_w: 1864250.0})",
+                              "truck parameter(s)", "names as in the truck params file without 'truck.', "
+                              "e.g. power_max_w", _TRUCK_FIELDS,
+                              lambda key, value, where: validate_value(f"truck.{key}", value, source=where))
 
 
 # ---------------------------------------------------------------- the compiled loop
+_undamped = njit(inline="always")(stability.undamped_entries)
+
+
 @njit(cache=True)
 def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis, kr_axis, cf_axis, cr_axis,
                    cos_k, counts, hist, tally, unstable, n_unstable, classes):
@@ -381,10 +401,9 @@ def _classify_grid(K0, Kf, Kr, C0, Cf, Cr, feasible, op_axes, m, I_axis, kf_axis
                 for q in range(nkr):
                     for e in range(9):
                         K[e] = K0[o, e] + kf_axis[p] * Kf[o, e] + kr_axis[q] * Kr[o, e]
-                    # undamped criteria (docs/model.md eqs. 4.3-4.4)
-                    t = K[0] / m - K[4] / I
-                    dpos = 1 if t * t + 4.0 * K[3] * K[1] / (m * I) > 0 else 0
-                    hpos = 1 if K[1] * K[3] > 0 else 0
+                    D, H_hat = _undamped(K[0], K[1], K[3], K[4], m, I)  # docs/model.md eqs. 4.3-4.4
+                    dpos = 1 if D > 0 else 0
+                    hpos = 1 if H_hat > 0 else 0
                     for u in range(ncf):
                         for v in range(ncr):
                             for e in range(9):
@@ -434,6 +453,10 @@ def scenario_params(truck: TruckDescription, sc: Scenario, index: tuple[np.ndarr
     return vp, sc.speed_mps(vals[names[1]]), sc.grade_rad(vals[names[0]])
 
 
+# the tyre springs and dampers zeroed: M, C, K are affine in them (chunk_result's bases)
+_NO_TYRES = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0, c_rear_n_s_per_m=0.0)
+
+
 def _flat9(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.reshape(-1, 9))
 
@@ -446,8 +469,7 @@ def chunk_operating_points(truck: TruckDescription, sc: Scenario, chunk: tuple[i
     base = truck.at_payload(sc.payload_t * 1000.0)
     R, H, A = np.meshgrid(ax["rolling_resistance"], ax["h_m"], ax["a_m"], indexing="ij")
     R, H, A = R.ravel(), H.ravel(), A.ravel()
-    zero = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0, c_rear_n_s_per_m=0.0)
-    vp = base.replace(rho=R, h_m=H, a_m=A, b_m=truck.wheelbase_m - A, **zero)
+    vp = base.replace(rho=R, h_m=H, a_m=A, b_m=truck.wheelbase_m - A, **_NO_TYRES)
     V = float(sc.speed_mps(ax[sc.names[1]][chunk[1]]))
     beta = float(sc.grade_rad(ax[sc.names[0]][chunk[0]]))
     with np.errstate(all="ignore"):
@@ -456,8 +478,25 @@ def chunk_operating_points(truck: TruckDescription, sc: Scenario, chunk: tuple[i
     return vp, op
 
 
+@dataclass(frozen=True, eq=False)
+class ChunkResult:
+    """One chunk's tallies (grade index chunk[0], speed index chunk[1]), as saved and reused by --resume."""
+
+    chunk: tuple[int, int]
+    counts: np.ndarray  # (4,) int64: cases per StabilityClass (stable, potentially unstable, unstable, infeasible)
+    flag_counts: np.ndarray  # (len(FLAGS),) int64: cases failing each check of FLAGS
+    hist: dict[str, np.ndarray]  # in-chunk axis (AXES[2:]) -> (4, axis length) int64: cases per class and value
+    tally: np.ndarray  # (2, 2, 2) int64: [criterion (0 D, 1 H_hat), criterion > 0, unstable]
+    unstable_index: np.ndarray  # (n,) int64: scenario flat indices of the unstable cases, sorted
+    n_cases: int
+    classes: np.ndarray | None = None  # (n_cases,) int8: every case's class in chunk order (cross-checks only)
+
+    def __getitem__(self, key: str) -> Any:  # transitional: test_conventions reads ``["classes"]``
+        return getattr(self, key)
+
+
 def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], options: ModelOptions,
-                 keep_classes: bool = False) -> dict[str, Any]:
+                 keep_classes: bool = False) -> ChunkResult:
     """Classify every case with grade index chunk[0] and speed index chunk[1]; small summary arrays
     (plus every case's class in chunk order when ``keep_classes``)."""
     gi, vi = chunk
@@ -466,16 +505,14 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
     base = truck.at_payload(sc.payload_t * 1000.0)
     vp, op = chunk_operating_points(truck, sc, chunk, options)
     R = vp.rho
-    zero = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0, c_rear_n_s_per_m=0.0)
     flags = op.flags
-    blocking = flags if options.power_limit_infeasible else flags & np.uint8(~Feasibility.POWER_LIMIT & 0xFF)
-    feasible = blocking == 0
+    feasible = (flags & options.blocking_flags) == 0
     # bases: M, C, K are affine in (k_f, k_r, c_f, c_r); the unit parts have loads (and so G) zeroed
     no_load = replace(op, load_front_n=np.zeros_like(op.load_front_n), load_rear_n=np.zeros_like(op.load_rear_n))
     fp = options.full_pitch
     with np.errstate(all="ignore"):
         m0 = matrices(vp, op, full_pitch=fp)
-        unit = lambda **kw: matrices(vp.replace(**{**zero, **kw}), no_load, full_pitch=fp)  # noqa: E731
+        unit = lambda **kw: matrices(vp.replace(**{**_NO_TYRES, **kw}), no_load, full_pitch=fp)  # noqa: E731
         mkf, mkr = unit(k_front_n_per_m=1.0), unit(k_rear_n_per_m=1.0)
         mcf, mcr = unit(c_front_n_s_per_m=1.0), unit(c_rear_n_s_per_m=1.0)
     clean = lambda x: np.where(feasible[:, None], _flat9(x), 0.0)  # noqa: E731
@@ -497,16 +534,12 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
                    counts, hist, tally, unstable, n_unstable, classes)
     n_inner = int(np.prod(shape[5:]))
     fl = flags.reshape(shape[2:5])
-    flag_counts = {f.name: int(np.count_nonzero(fl & f)) * n_inner
-                   for f in (Feasibility.FRONT_WHEEL_LIFT, Feasibility.REAR_WHEEL_LIFT, Feasibility.TRACTION_LIMIT,
-                             Feasibility.POWER_LIMIT, Feasibility.INVALID_INPUT, Feasibility.BELOW_MIN_SPEED)}
+    flag_counts = np.array([np.count_nonzero(fl & f) * n_inner for f in FLAGS], dtype=np.int64)
     hist_out = {name: hist[k, :shape[2 + k], :].T.copy() for k, name in enumerate(AXES[2:])}
-    tally_out = {f"{crit}_{'pos' if sgn else 'neg'}_{'unstable' if un else 'not_unstable'}": int(tally[ci, sgn, un])
-                 for ci, crit in enumerate(("D", "H")) for sgn in (0, 1) for un in (0, 1)}
     base_index = np.ravel_multi_index((gi, vi) + (0,) * (len(AXES) - 2), shape)
-    return {"chunk": chunk, "counts": counts, "flag_counts": flag_counts, "hist": hist_out, "tally": tally_out,
-            "unstable_index": base_index + np.sort(unstable[:n_unstable[0]]), "n_cases": n_chunk,
-            **({"classes": classes} if keep_classes else {})}
+    return ChunkResult(chunk=(int(gi), int(vi)), counts=counts, flag_counts=flag_counts, hist=hist_out, tally=tally,
+                       unstable_index=base_index + np.sort(unstable[:n_unstable[0]]), n_cases=n_chunk,
+                       classes=classes if keep_classes else None)
 
 
 # ---------------------------------------------------------------- running and saving
@@ -514,29 +547,39 @@ def _chunk_path(root: Path, scenario: str, chunk: tuple[int, int]) -> Path:
     return root / "chunks" / f"{scenario}_g{chunk[0]:03d}_v{chunk[1]:03d}.json"
 
 
-def _save_chunk(path: Path, res: dict[str, Any]) -> None:
+def write_chunk(path: Path, res: ChunkResult) -> None:
+    """Save a chunk's tallies (JSON, CHUNK_SCHEMA), atomically: an interrupted write never leaves a half chunk."""
     tmp = path.with_suffix(".tmp")
-    doc = {"chunk": list(res["chunk"]), "counts": res["counts"].tolist(), "flag_counts": res["flag_counts"],
-           "hist": {k: v.tolist() for k, v in res["hist"].items()}, "tally": res["tally"],
-           "unstable_index": res["unstable_index"].tolist(), "n_cases": res["n_cases"]}
+    doc = {"schema": CHUNK_SCHEMA, "chunk": list(res.chunk), "counts": res.counts.tolist(),
+           "flag_counts": res.flag_counts.tolist(), "hist": {k: v.tolist() for k, v in res.hist.items()},
+           "tally": res.tally.tolist(), "unstable_index": res.unstable_index.tolist(), "n_cases": res.n_cases}
     tmp.write_text(json.dumps(doc))
-    os.replace(tmp, path)  # atomic: an interrupted write never leaves a half chunk
+    os.replace(tmp, path)
 
 
-def _load_chunk(path: Path, chunk: tuple[int, int] | None = None) -> dict[str, Any] | None:
-    """A saved chunk result; None when the file is unreadable, not a chunk or not ``chunk`` (a damaged file:
-    --resume computes that chunk again instead of failing or counting wrong data)."""
+def read_chunk(path: Path, sc: Scenario, chunk: tuple[int, int]) -> ChunkResult | None:
+    """The saved tallies of ``chunk`` of ``sc``; None when the file is unreadable, of another CHUNK_SCHEMA,
+    not that chunk or not shaped as that scenario's chunk (a damaged or foreign file: --resume computes the
+    chunk again instead of failing or counting wrong data)."""
+    n_cases = math.prod(sc.shape[2:])
     try:
         doc = json.loads(path.read_text())
-        r = {"chunk": tuple(doc["chunk"]), "counts": np.array(doc["counts"], dtype=np.int64),
-             "flag_counts": doc["flag_counts"], "hist": {k: np.array(v) for k, v in doc["hist"].items()},
-             "tally": doc["tally"], "unstable_index": np.array(doc["unstable_index"], dtype=np.int64),
-             "n_cases": doc["n_cases"]}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        if doc["schema"] != CHUNK_SCHEMA or tuple(doc["chunk"]) != tuple(chunk) or doc["n_cases"] != n_cases:
+            return None
+        r = ChunkResult(chunk=tuple(chunk), counts=np.array(doc["counts"], dtype=np.int64),
+                        flag_counts=np.array(doc["flag_counts"], dtype=np.int64),
+                        hist={k: np.array(v, dtype=np.int64) for k, v in doc["hist"].items()},
+                        tally=np.array(doc["tally"], dtype=np.int64),
+                        unstable_index=np.array(doc["unstable_index"], dtype=np.int64), n_cases=n_cases)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, IndexError):
         return None
-    if chunk is not None and r["chunk"] != tuple(chunk):
-        return None
-    return r
+    lo = np.ravel_multi_index(tuple(chunk) + (0,) * (len(AXES) - 2), sc.shape)
+    shaped = (r.counts.shape == (4,) and r.flag_counts.shape == (len(FLAGS),) and r.tally.shape == (2, 2, 2)
+              and set(r.hist) == set(sc.names[2:])
+              and all(r.hist[a].shape == (4, len(sc.axes[a])) for a in sc.names[2:])
+              and r.unstable_index.ndim == 1
+              and bool(np.all((r.unstable_index >= lo) & (r.unstable_index < lo + n_cases))))
+    return r if shaped else None
 
 
 _WORKER_STATE: dict[str, Any] = {}
@@ -549,7 +592,7 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def _worker_run(task: tuple[str, tuple[int, int]]) -> dict[str, Any]:
+def _worker_run(task: tuple[str, tuple[int, int]]) -> ChunkResult:
     st = _WORKER_STATE
     return chunk_result(st["truck"], st["grid"].scenarios[task[0]], task[1], st["options"])
 
@@ -581,7 +624,8 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
               options: ModelOptions | None = None, scenarios: Iterable[str] | None = None, workers: int | None = None,
               resume: bool = False, scheduler: str | None = None, progress: bool = True,
               eigen_sample: int = 20000, scheduler_timeout_s: float = 5.0) -> SweepResult:
-    """Run the study into ``out_dir``; see ``report`` for the files written.
+    """Classify every chunk of the study into ``out_dir/chunks/`` (one file per chunk and a manifest;
+    ``resume`` reuses the chunks already there) and aggregate them; ``write_report`` writes the report files.
 
     The grid file defines the study: its ``truck:`` block is applied over ``truck`` (default: the reference
     truck) and its ``model:`` block over ``options`` (default: ModelOptions at the grid's zeta_SM); what the
@@ -602,13 +646,17 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
             doc = json.loads(manifest.read_text()) if manifest.exists() else None
             old, schema = (None, None) if doc is None else (doc.get("fingerprint"), doc.get("schema", 1))
         except (OSError, ValueError, AttributeError):
-            old, schema = "unreadable", None
+            doc, old, schema = None, "unreadable", None
         if old is None and any(p.name != "manifest.json" for p in (out / "chunks").glob("*.json")):
             old = "missing"
         if old is not None and schema is not None and schema != GRID_SCHEMA:
             raise ConfigError(f"{out}: --resume over chunks written by another hop-monitor version (grid schema "
                               f"{schema}, this one writes {GRID_SCHEMA}: axes, units and model conventions may "
                               f"differ); use a new --out or drop --resume")
+        chunk_schema = None if doc is None or old in (None, "unreadable") else doc.get("chunk_schema", 1)
+        if chunk_schema is not None and chunk_schema != CHUNK_SCHEMA:
+            raise ConfigError(f"{out}: --resume over chunk files of another layout (chunk schema {chunk_schema}, "
+                              f"this one writes {CHUNK_SCHEMA}); use a new --out or drop --resume")
         if old is not None and old != fp:
             raise ConfigError(f"{out}: --resume with a different grid, truck or options than the chunks on disk "
                               f"(fingerprint {old} != {fp}); use a new --out or drop --resume")
@@ -616,14 +664,15 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
         for p in (out / "chunks").glob("*.json"):
             p.unlink()
     tmp = manifest.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"schema": GRID_SCHEMA, "fingerprint": fp, "grid": grid.source}))
+    tmp.write_text(json.dumps({"schema": GRID_SCHEMA, "chunk_schema": CHUNK_SCHEMA, "fingerprint": fp,
+                               "grid": grid.source}))
     os.replace(tmp, manifest)  # atomic, as the chunks
     tasks = [(n, c) for n in names for c in grid.scenarios[n].chunks()]
-    done: dict[tuple[str, tuple[int, int]], dict[str, Any]] = {}
+    done: dict[tuple[str, tuple[int, int]], ChunkResult] = {}
     todo = []
     for t in tasks:
         p = _chunk_path(out, *t)
-        r = _load_chunk(p, t[1]) if resume and p.exists() else None
+        r = read_chunk(p, grid.scenarios[t[0]], t[1]) if resume and p.exists() else None
         if r is not None:
             done[t] = r
         else:
@@ -633,12 +682,12 @@ def run_sweep(grid: Grid, out_dir: str | Path, *, truck: TruckDescription | None
     res = SweepResult(grid, options, workers=n_workers, reused_chunks=len(done), recomputed_chunks=len(todo),
                       truck=truck)
     t0 = time.perf_counter()
-    bar = _progress(total_cases, progress, initial=sum(d["n_cases"] for d in done.values()))
+    bar = _progress(total_cases, progress, initial=sum(d.n_cases for d in done.values()))
 
-    def finish(task, r):
-        _save_chunk(_chunk_path(out, *task), r)
+    def finish(task, r: ChunkResult) -> None:
+        write_chunk(_chunk_path(out, *task), r)
         done[task] = r
-        bar(r["n_cases"])
+        bar(r.n_cases)
 
     try:
         if todo and scheduler:
@@ -714,25 +763,23 @@ def _progress(total: int, enabled: bool, initial: int = 0) -> Callable[[int | No
     return step
 
 
-def _aggregate(truck, sc: Scenario, chunks: list[dict[str, Any]], options: ModelOptions, eigen_sample: int) -> dict[str, Any]:
-    counts = sum(c["counts"] for c in chunks)
-    flags: dict[str, int] = {}
-    tally: dict[str, int] = {}
-    for c in chunks:
-        for k, v in c["flag_counts"].items():
-            flags[k] = flags.get(k, 0) + v
-        for k, v in c["tally"].items():
-            tally[k] = tally.get(k, 0) + v
+def _aggregate(truck, sc: Scenario, chunks: list[ChunkResult], options: ModelOptions, eigen_sample: int) -> dict[str, Any]:
+    counts = sum((c.counts for c in chunks), np.zeros(4, np.int64))
+    flag_counts = sum((c.flag_counts for c in chunks), np.zeros(len(FLAGS), np.int64))
+    flags = {f.name: int(n) for f, n in zip(FLAGS, flag_counts)}
+    tally_total = sum((c.tally for c in chunks), np.zeros((2, 2, 2), np.int64))
+    # ``D_pos_unstable`` etc.: the criterion (D, H_hat), its sign, whether unstable
+    tally = {f"{crit}_{'pos' if sgn else 'neg'}_{'unstable' if un else 'not_unstable'}": int(tally_total[ci, sgn, un])
+             for ci, crit in enumerate(("D", "H")) for sgn in (0, 1) for un in (0, 1)}
     # histograms: chunk axes from the chunk index, the rest summed over chunks
     hist = {a: np.zeros((4, len(sc.axes[a])), dtype=np.int64) for a in sc.names}
     for c in chunks:
-        gi, vi = c["chunk"]
-        tot = c["counts"]
-        hist[sc.names[0]][:, gi] += tot
-        hist[sc.names[1]][:, vi] += tot
-        for k, v in c["hist"].items():
+        gi, vi = c.chunk
+        hist[sc.names[0]][:, gi] += c.counts
+        hist[sc.names[1]][:, vi] += c.counts
+        for k, v in c.hist.items():
             hist[k] += v
-    unstable = np.sort(np.concatenate([c["unstable_index"] for c in chunks])) if chunks else np.zeros(0, np.int64)
+    unstable = np.sort(np.concatenate([c.unstable_index for c in chunks])) if chunks else np.zeros(0, np.int64)
     eig = _eigen_details(truck, sc, unstable, options)
     sample = _root_locus_sample(truck, sc, options, eigen_sample)
     return {"counts": counts, "flags": flags, "tally": tally, "hist": hist, "unstable_index": unstable,
@@ -971,7 +1018,7 @@ def cross_check(grid: Grid, n_cases: int, *, truck: TruckDescription | None = No
             break
         name, chunk = tasks[k]
         sc = grid.scenarios[name]
-        fast = chunk_result(truck, sc, chunk, options, keep_classes=True)["classes"]
+        fast = chunk_result(truck, sc, chunk, options, keep_classes=True).classes
         flat = np.ravel_multi_index((chunk[0], chunk[1]) + (0,) * (len(AXES) - 2), sc.shape) + np.arange(fast.size)
         idx = np.unravel_index(flat, sc.shape)
         vp, V, beta = scenario_params(truck, sc, idx)
