@@ -63,11 +63,13 @@ def test_verdict_and_margin_are_the_cores(overrides, speed, grade, payload, expe
 def test_robust_margin_is_worst_case_of_the_243_set():
     m = make()
     r = drive(m, 1.0, 11.1, -10.0, 227.0)[-1]
-    assert m._unc.shape == (243, 5)
+    u = m._uncertainty.members
+    members = np.stack([u.k_front, u.k_rear, u.damping, u.iyy, u.cg_height], axis=1)
+    assert members.shape == (243, 5)
     truck = m.truck
     vp = truck.at_payload(227e3)
     worst = math.inf
-    for f in m._unc:  # plain loop over the set, one case at a time
+    for f in members:  # plain loop over the set, one case at a time
         case = vp.replace(k_front_n_per_m=vp.k_front_n_per_m * f[0], k_rear_n_per_m=vp.k_rear_n_per_m * f[1],
                           c_front_n_s_per_m=vp.c_front_n_s_per_m * f[2], c_rear_n_s_per_m=vp.c_rear_n_s_per_m * f[2],
                           iyy_kg_m2=vp.iyy_kg_m2 * f[3], h_m=vp.h_m * f[4])

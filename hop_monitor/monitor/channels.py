@@ -26,7 +26,7 @@ from .estimator import GRADE, PAYLOAD, SPEED, FilterConfig
 from .units import grade_to_rad, payload_to_kg, reading_to_si
 
 if TYPE_CHECKING:
-    from .pipeline import CycleResult
+    from .result import CycleResult
 
 __all__ = ["QosKind", "QosPolicy", "QOS_POLICIES", "MessageForm", "InputChannel", "INPUTS", "INPUT_NAMES",
            "input_channel", "Publish", "OutputChannel", "OUTPUTS", "output_channel", "MODE_FIELDS",
@@ -194,7 +194,7 @@ def _modes(r: "CycleResult", ctx: OutputContext) -> ModesValue:
 
 
 def _diagnostics(r: "CycleResult", ctx: OutputContext):
-    from .pipeline import diagnostic_statuses
+    from .status import diagnostic_statuses
     return diagnostic_statuses(r, ctx.hardware_id, ctx.input_topics, ctx.node_name)
 
 

@@ -15,12 +15,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..model.margins import cycle_margins, member_multipliers, robust_worst_zeta, vehicle_rows
+from ..model.margins import cycle_margins, robust_worst_zeta, vehicle_rows
 from ..model.operating_point import Feasibility
 from ..model.params import MAX_PAYLOAD_FRACTION, SCAN_START_SPEED_MPS
 from ..model.routh import cos_table
 from ..model.stability import DiagnosticLevel, StabilityClass, finish, prepare
 from ..model.truck import TruckDescription, VehicleParams
+from ..model.uncertainty import UncertaintySet
 from .batches import (GRADE_INPUT, PAYLOAD_INPUT, SAMPLE_AGE_S, SAMPLE_RATE, SAMPLE_VALUE, SPEED_INPUT, CycleContext,
                       CycleKind, DecisionColumns, Decisions, Evaluation, EvaluationFailure, InputReadings,
                       MonitorCounters, SplitEvaluation, StatusFacts)
@@ -108,15 +109,12 @@ class Monitor:
         return StatusFacts(self.settings, self.truck.power_max_w, float(self._scan[0]))
 
     def _build_uncertainty(self) -> None:
-        """The robust-margin set: levels^5 combinations of multipliers of (front tyre stiffness, rear
-        tyre stiffness, tyre damping, I_yy, CG height); ``_unc`` lists them in the kernel's member order."""
+        """The robust-margin set (``model.uncertainty.UncertaintySet``: levels^5 combinations of multipliers
+        of front and rear tyre stiffness, tyre damping, I_yy and CG height), its kernel scratch, and the
+        safe-speed scan."""
         s = self.settings
-        lv = np.linspace(1 - s.uncertainty_fraction, 1 + s.uncertainty_fraction, s.uncertainty_levels) \
-            if s.uncertainty_levels > 1 else np.ones(1)
-        self._levels, self._inner = lv, member_multipliers(lv)
-        n_in = self._inner.shape[1]
-        self._unc = np.array([(*self._inner[:, j], lv[ih]) for ih in range(len(lv)) for j in range(n_in)])
-        n = len(self._unc)
+        self._uncertainty = UncertaintySet.build(s.uncertainty_fraction, s.uncertainty_levels)
+        n = self._uncertainty.size
         self._scratch = (np.empty(n, np.int8), np.empty(n, np.bool_))
         self._pivot = np.full(1, -1, dtype=np.int64)
         # from the reference study's lowest speed, 8 km/h (docs/model.md §5, §7.8), to the top speed
@@ -268,10 +266,9 @@ class Monitor:
         first_unclear = np.empty(n, dtype=np.int64)
         worst = np.empty(n)
         growing = np.zeros(n, dtype=np.bool_)
-        cycle_margins(vrows, grade, accel, speed, feasible, self._scan, self._cos_k, self._levels,
-                      self._inner, s.full_pitch, s.speed_kind == "wheel", ROBUST_ITERS, self._pivot, first_unclear,
-                      worst, growing,
-                      *self._scratch)
+        u = self._uncertainty
+        cycle_margins(vrows, grade, accel, speed, feasible, self._scan, self._cos_k, u.levels, u.inner, s.full_pitch,
+                      s.speed_kind == "wheel", ROBUST_ITERS, self._pivot, first_unclear, worst, growing, *self._scratch)
         robust = worst - s.zeta_sm
         for r in np.flatnonzero(growing):
             robust[r] = self._growing_margin(vrows[r], vp, r, speed[r], accel[r], grade[r])
@@ -286,15 +283,12 @@ class Monitor:
         """Growing members of the robust set cannot be ranked by the Hurwitz test: their margins come
         from their eigenvalues (the core), and are below every non-growing member's."""
         code, growing = (np.empty_like(x) for x in self._scratch)
-        robust_worst_zeta(vrow, grade, accel, speed, self._levels, self._inner, self.settings.full_pitch,
+        robust_worst_zeta(vrow, grade, accel, speed, self._uncertainty.levels, self._uncertainty.inner,
+                          self.settings.full_pitch,
                           self.settings.speed_kind == "wheel", -1, 0, code, growing)
-        f = self._unc[growing]
         one = VehicleParams(**{name: np.asarray(getattr(vp, name))[..., r] if np.ndim(getattr(vp, name)) else
                                getattr(vp, name) for name in VehicleParams.__dataclass_fields__})
-        members = one.replace(k_front_n_per_m=one.k_front_n_per_m * f[:, 0], k_rear_n_per_m=one.k_rear_n_per_m * f[:, 1],
-                              c_front_n_s_per_m=one.c_front_n_s_per_m * f[:, 2],
-                              c_rear_n_s_per_m=one.c_rear_n_s_per_m * f[:, 2], iyy_kg_m2=one.iyy_kg_m2 * f[:, 3],
-                              h_m=one.h_m * f[:, 4])
+        members = self._uncertainty.apply(one, growing)
         return float(np.nanmin(finish(prepare(members, speed, grade, accel, self.settings.model_options)).margin))
 
     def _conclude(self, readings: InputReadings, cols: DecisionColumns, c: int,
