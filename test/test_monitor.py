@@ -290,3 +290,19 @@ def test_wheel_based_speed_input_is_evaluated_as_one():
     assert_allclose(r.margin, float(v.margin), rtol=1e-9)
     g = drive(make(), 2.0, 11.1, -10.0, 227.0)[-1]
     assert abs(g.margin - r.margin) > 1e-6
+
+
+def test_modes_of_a_batch_with_non_finite_rows_are_still_labelled():
+    """A grade read in the wrong unit (percent values as radians) puts some cycles of an evaluation batch
+    beyond the model (non-finite state matrices): the other cycles' modes are still labelled, and asking
+    for them never raises (it did: one eigen-solve over the whole batch met the NaN rows)."""
+    from pathlib import Path
+
+    from hop_monitor.bags import replay, summarize
+
+    bag = Path(__file__).resolve().parents[1] / "bags" / "synth" / "sensor_dropout"
+    res = replay(bag, overrides={"input.grade_unit": "radians"})
+    summary = summarize(res)  # builds every reported cycle's text and modes
+    verdicts = [r for r in res.results if r.verdict in (SC.STABLE, SC.POTENTIALLY_UNSTABLE, SC.UNSTABLE)]
+    assert verdicts and summary
+    assert all(r.modes and math.isfinite(r.modes[0].zeta) for r in verdicts)

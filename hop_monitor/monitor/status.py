@@ -98,8 +98,13 @@ class ModeLabeller:
         """Label the case's oscillatory modes and attach their passive damping ratios. The eigenvectors
         of a whole evaluation batch are taken at once, the first time one of its cycles needs them."""
         ev, k = ctx.evaluation, ctx.row
-        if ev.eig is None:
-            ev.eig = np.linalg.eig(ev.state_matrix)
+        if ev.eig is None:  # a batch may hold cycles beyond the model (non-finite matrices): solve the rest
+            a = ev.state_matrix
+            finite = np.isfinite(a).all(axis=(-2, -1))
+            values, vectors = np.full(a.shape[:-1], np.nan, complex), np.full(a.shape, np.nan, complex)
+            if finite.any():
+                values[finite], vectors[finite] = np.linalg.eig(a[finite])
+            ev.eig = (values, vectors)
         active = label_modes(ev.eig[0][k], ev.eig[1][k], 0.5 * self.truck.wheelbase_m)
         passive = self.passive_modes(r.payload_kg)
         out = []
