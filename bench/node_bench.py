@@ -32,7 +32,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from hop_monitor.ros.node import OUTPUT_QOS, HopMonitorNode  # noqa: E402
+from hop_monitor.monitor import output_channel  # noqa: E402
+from hop_monitor.ros.node import HopMonitorNode  # noqa: E402
+from hop_monitor.ros.qos import qos_profile  # noqa: E402
 from hop_monitor.model.stability import evaluate  # noqa: E402
 
 
@@ -76,7 +78,7 @@ def latency(steps: int, rate_hz: float) -> np.ndarray:
     pubs = {k: node.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
     got: list[tuple[float, float]] = []
     node.create_subscription(Float64, "/hop_monitor/margin", lambda m: got.append((time.perf_counter(), m.data)),
-                             OUTPUT_QOS)
+                             qos_profile(output_channel("margin").qos))
     ex = rclpy.executors.SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     lat = []

@@ -27,9 +27,9 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from hop_monitor.bags.replay import read_inputs, replay, write_replay_outputs, write_synth  # noqa: E402
-from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings  # noqa: E402
+from hop_monitor.bags import read_inputs, replay, write_replay_outputs, write_synth  # noqa: E402
 from hop_monitor.model.truck import load_truck  # noqa: E402
+from hop_monitor.monitor import INPUT_NAMES, Monitor, MonitorSettings  # noqa: E402
 
 
 def timed(fn, repeat: int) -> tuple[float, float, object]:
@@ -54,7 +54,7 @@ def node_style(bag: Path, seconds: float) -> tuple[float, int]:
         tick = t0 + c * period
         while k < n and msgs.receive_ns[k] <= tick:
             rs = msgs.receive_ns[k] * 1e-9
-            mon.feed(INPUTS[msgs.which[k]], rs, float(msgs.value_si[k]), rs)
+            mon.feed(INPUT_NAMES[msgs.which[k]], rs, float(msgs.value_si[k]), rs)
             k += 1
         mon.step(tick * 1e-9)
     return time.perf_counter() - start, cycles

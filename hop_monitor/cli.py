@@ -20,16 +20,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import HopMonitorError
-from .model.operating_point import Feasibility, grade_percent_to_rad
 from .model.params import ESTIMATOR_BACKENDS, parse_override
-from .model.stability import ModelOptions, evaluate
+from .monitor import INPUTS, OUTPUTS
+from .model.point import KMH_PER_MPS, PointReport, point_report
+from .model.stability import ModelOptions
 from .model.truck import load_truck
 
 _STARTED = time.perf_counter()  # the command's start, for the whole-command time it prints
 
-__all__ = ["main", "point_report", "format_point_table"]
-
-KMH_PER_MPS = 3.6
+__all__ = ["main", "format_point_table"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -140,101 +139,49 @@ def _json_safe(x: Any) -> Any:
 
 
 # ---------------------------------------------------------------- point
-def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
-                 config: str | Path | None = None, overrides: Sequence[str] = (),
-                 accel_mps2: float = 0.0, power_advisory: bool = False) -> dict[str, Any]:
-    """Evaluate one operating point on a truck; a JSON-ready dict."""
-    ovr = dict(parse_override(o) for o in overrides)
-    truck, params = load_truck(config, ovr)
-    if not 0.0 <= payload_t * 1000.0 <= truck.payload_capacity_kg * 1.5:
-        raise HopMonitorError(f"payload {payload_t:g} t is out of range: allowed [0, "
-                              f"{truck.payload_capacity_kg * 1.5 / 1000:g}] t (1.5 x capacity)")
-    options = ModelOptions.from_params(params, power_limit_infeasible=not power_advisory)
-    vp = truck.at_payload(payload_t * 1000.0)
-    v = evaluate(vp, speed_mps, grade_percent_to_rad(grade_percent), accel_mps2, options)
-    op, flags = v.op, Feasibility(int(v.flags))
-    case = v.case()
-    zetas = []
-    for s in case["eigenvalues"]:
-        if s != s:  # NaN: infeasible
-            continue
-        mag = abs(s)
-        zetas.append({"real_per_s": s.real, "imag_rad_per_s": s.imag,
-                      "zeta": (-s.real / mag) if mag > 0 else None,
-                      "frequency_hz": abs(s.imag) / (2 * math.pi)})
-    return {
-        "truck": truck.id,
-        "inputs": {"speed_mps": speed_mps, "speed_kmh": speed_mps * KMH_PER_MPS,
-                   "grade_percent": grade_percent, "grade_deg": math.degrees(float(op.grade_rad)),
-                   "payload_t": payload_t, "accel_mps2": accel_mps2},
-        "vehicle": {"mass_kg": float(vp.mass_kg), "iyy_kg_m2": float(vp.iyy_kg_m2), "a_m": float(vp.a_m),
-                    "b_m": float(vp.b_m), "h_m": float(vp.h_m)},
-        "operating_point": {"force_rear_n": float(op.force_rear_n), "load_front_n": float(op.load_front_n),
-                            "load_rear_n": float(op.load_rear_n), "mu": float(op.mu),
-                            "wheel_numeric": float(op.wheel_numeric), "slip": float(op.slip),
-                            "traction_slope": float(op.traction_slope),
-                            "wheel_speed_rad_s": float(op.wheel_speed_rad_s), "power_w": float(op.power_w)},
-        "feasibility": {"front_wheel_lift": bool(flags & Feasibility.FRONT_WHEEL_LIFT),
-                        "rear_wheel_lift": bool(flags & Feasibility.REAR_WHEEL_LIFT),
-                        "traction_limit": bool(flags & Feasibility.TRACTION_LIMIT),
-                        "power_limit": bool(flags & Feasibility.POWER_LIMIT),
-                        "invalid_input": bool(flags & Feasibility.INVALID_INPUT),
-                        "power_limit_is_advisory": power_advisory},
-        "eigenvalues": zetas,
-        "verdict": case["class"], "reason": case["feasibility"],
-        "zeta_sm": options.zeta_sm, "zeta_min": case["zeta_min"], "margin": case["margin"],
-        "frequency_hz": case["frequency_hz"], "growth_rate_per_s": case["growth_rate_per_s"],
-        "D": case["D"], "H_hat": case["H_hat"],
-        "choices": {"grade_to_angle": "beta = atan(grade_percent / 100)",
-                    "power_check": "P = F_r0 r_r omega_r0 / eta (slip included)"
-                    if options.power_includes_slip else "P = F_r0 V / eta (slip excluded)",
-                    "full_pitch_equation": options.full_pitch},
-    }
-
-
-def format_point_table(r: dict[str, Any]) -> str:
-    """Human-readable table of ``point_report``."""
-    i, v, o, f = r["inputs"], r["vehicle"], r["operating_point"], r["feasibility"]
+def format_point_table(r: PointReport) -> str:
+    """Human-readable table of a ``model.point.PointReport``."""
+    i, v, o, f = r.inputs, r.vehicle, r.operating_point, r.feasibility
     yes = lambda b: "FAIL" if b else "ok"  # noqa: E731
     lines = [
-        f"hop-monitor point — truck {r['truck']}",
+        f"hop-monitor point — truck {r.truck}",
         "",
         "Operating point",
-        f"  speed            {i['speed_kmh']:10.2f} km/h  ({i['speed_mps']:.3f} m/s)",
-        f"  grade            {i['grade_percent']:10.2f} %     ({i['grade_deg']:.3f} deg, atan mapping)",
-        f"  payload          {i['payload_t']:10.1f} t     mass {v['mass_kg'] / 1000:.1f} t",
-        f"  acceleration     {i['accel_mps2']:10.3f} m/s^2",
-        f"  geometry         a {v['a_m']:.3f} m  b {v['b_m']:.3f} m  h {v['h_m']:.3f} m  I_yy {v['iyy_kg_m2']:.3g} kg m^2",
-        f"  rear force F_r0  {o['force_rear_n'] / 1000:10.1f} kN",
-        f"  axle loads       N_f0 {o['load_front_n'] / 1000:.1f} kN   N_r0 {o['load_rear_n'] / 1000:.1f} kN",
-        f"  traction         mu {o['mu']:.4f}   C {o['wheel_numeric']:.3f}   slip {o['slip']:.5f}   "
-        f"lambda {o['traction_slope']:.3f}",
-        f"  wheel speed      {o['wheel_speed_rad_s']:10.3f} rad/s",
-        f"  power P_r0       {o['power_w'] / 1000:10.1f} kW",
+        f"  speed            {i.speed_kmh:10.2f} km/h  ({i.speed_mps:.3f} m/s)",
+        f"  grade            {i.grade_percent:10.2f} %     ({i.grade_deg:.3f} deg, atan mapping)",
+        f"  payload          {i.payload_t:10.1f} t     mass {v.mass_kg / 1000:.1f} t",
+        f"  acceleration     {i.accel_mps2:10.3f} m/s^2",
+        f"  geometry         a {v.a_m:.3f} m  b {v.b_m:.3f} m  h {v.h_m:.3f} m  I_yy {v.iyy_kg_m2:.3g} kg m^2",
+        f"  rear force F_r0  {o.force_rear_n / 1000:10.1f} kN",
+        f"  axle loads       N_f0 {o.load_front_n / 1000:.1f} kN   N_r0 {o.load_rear_n / 1000:.1f} kN",
+        f"  traction         mu {o.mu:.4f}   C {o.wheel_numeric:.3f}   slip {o.slip:.5f}   "
+        f"lambda {o.traction_slope:.3f}",
+        f"  wheel speed      {o.wheel_speed_rad_s:10.3f} rad/s",
+        f"  power P_r0       {o.power_w / 1000:10.1f} kW",
         "",
         "Feasibility",
-        f"  front wheel lift {yes(f['front_wheel_lift'])}   rear wheel lift {yes(f['rear_wheel_lift'])}   "
-        f"traction {yes(f['traction_limit'])}   power {yes(f['power_limit'])}"
-        + ("  (advisory)" if f["power_limit_is_advisory"] else "")
-        + (f"   input {yes(True)}" if f["invalid_input"] else ""),
+        f"  front wheel lift {yes(f.front_wheel_lift)}   rear wheel lift {yes(f.rear_wheel_lift)}   "
+        f"traction {yes(f.traction_limit)}   power {yes(f.power_limit)}"
+        + ("  (advisory)" if f.power_limit_is_advisory else "")
+        + (f"   input {yes(True)}" if f.invalid_input else ""),
         "",
     ]
-    if r["eigenvalues"]:
+    if r.eigenvalues:
         lines.append("Eigenvalues (5-state form; the exact s = 0 root of x is removed)")
         lines.append(f"  {'sigma 1/s':>12} {'omega rad/s':>12} {'zeta':>9} {'freq Hz':>8}")
-        for e in r["eigenvalues"]:
-            z = "   -" if e["zeta"] is None else f"{e['zeta']:9.4f}"
-            lines.append(f"  {e['real_per_s']:12.4f} {e['imag_rad_per_s']:12.4f} {z} {e['frequency_hz']:8.3f}")
+        for e in r.eigenvalues:
+            z = "   -" if e.zeta is None else f"{e.zeta:9.4f}"
+            lines.append(f"  {e.real_per_s:12.4f} {e.imag_rad_per_s:12.4f} {z} {e.frequency_hz:8.3f}")
         lines.append("")
-    if r["verdict"] == "INFEASIBLE":
-        return "\n".join(lines + [f"Verdict          INFEASIBLE  ({r['reason']}): no stability class, margin n/a"])
+    if r.verdict == "INFEASIBLE":
+        return "\n".join(lines + [f"Verdict          INFEASIBLE  ({r.reason}): no stability class, margin n/a"])
     lines += [
-        f"Verdict          {r['verdict']}",
-        f"  zeta_min       {r['zeta_min']:.4f}   (zeta_SM {r['zeta_sm']:g})",
-        f"  margin         {r['margin']:+.4f}",
-        f"  least-damped   {r['frequency_hz']:.3f} Hz, growth rate {r['growth_rate_per_s']:+.4f} 1/s",
-        f"  D              {r['D']:.4g}   ({'> 0: no undamped flutter' if r['D'] > 0 else '<= 0: undamped flutter' if r['D'] == r['D'] else 'n/a'})",
-        f"  H_hat          {r['H_hat']:.4g}   ({'> 0: passes the sufficient test' if r['H_hat'] > 0 else '<= 0: not proven stable' if r['H_hat'] == r['H_hat'] else 'n/a'})",
+        f"Verdict          {r.verdict}",
+        f"  zeta_min       {r.zeta_min:.4f}   (zeta_SM {r.zeta_sm:g})",
+        f"  margin         {r.margin:+.4f}",
+        f"  least-damped   {r.frequency_hz:.3f} Hz, growth rate {r.growth_rate_per_s:+.4f} 1/s",
+        f"  D              {r.D:.4g}   ({'> 0: no undamped flutter' if r.D > 0 else '<= 0: undamped flutter' if r.D == r.D else 'n/a'})",
+        f"  H_hat          {r.H_hat:.4g}   ({'> 0: passes the sufficient test' if r.H_hat > 0 else '<= 0: not proven stable' if r.H_hat == r.H_hat else 'n/a'})",
     ]
     return "\n".join(lines)
 
@@ -242,8 +189,9 @@ def format_point_table(r: dict[str, Any]) -> str:
 def _cmd_point(args: argparse.Namespace) -> int:
     speed_mps = args.speed_mps if args.speed_mps is not None else args.speed_kmh / KMH_PER_MPS
     r = point_report(speed_mps, args.grade_percent, args.payload_t, config=args.config,
-                     overrides=args.set, accel_mps2=args.accel_mps2, power_advisory=args.power_advisory)
-    print(json.dumps(_json_safe(r), indent=2, default=_json_default, allow_nan=False) if args.json
+                     overrides=dict(parse_override(o) for o in args.set), accel_mps2=args.accel_mps2,
+                     power_advisory=args.power_advisory)
+    print(json.dumps(_json_safe(r.as_dict()), indent=2, default=_json_default, allow_nan=False) if args.json
           else format_point_table(r))
     return 0
 
@@ -365,8 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output directory (default: replay_<bag name>)")
     rp.add_argument("--config", metavar="YAML", help="truck/monitor params file (default: reference truck)")
     rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
-    for k in ("speed", "grade", "payload"):
-        rp.add_argument(f"--{k}-topic", default=f"/{k}", metavar="TOPIC", help=f"{k} topic (default /{k})")
+    for ch in INPUTS:  # --speed-topic, --grade-topic, --payload-topic
+        rp.add_argument(f"--{ch.name}-topic", default=f"/{ch.topic}", metavar="TOPIC",
+                        help=f"{ch.name} topic (default /{ch.topic})")
     rp.add_argument("--estimator", choices=ESTIMATOR_BACKENDS, default="compiled",
                     help="input filters' backend: compiled (default, fast) or filterpy (the node's default; "
                          "same estimates to rounding, ~30x slower)")
@@ -382,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "bag timestamps, so hop_monitor_node with use_sim_time:=true can be fed from a bag.",
                         epilog="Examples:\n  hop-monitor play bags/synth/haul_cycle --rate 10\n"
                                "  (feed a namespaced node by remapping its inputs: hop_monitor_node --ros-args "
-                               "-r __ns:=/truck7 -r speed:=/speed -r grade:=/grade -r payload:=/payload)")
+                               "-r __ns:=/truck7 " + " ".join(f"-r {ch.topic}:=/{ch.topic}" for ch in INPUTS) + ")")
     pl.add_argument("bag", metavar="BAG")
     pl.add_argument("--rate", type=_finite, default=1.0, help="playback speed factor (default 1)")
     pl.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
@@ -405,8 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--speedup", type=_in_range(0.0, MAX_SPEEDUP, lo_open=True), default=5.0, metavar="X",
                     help=f"sim-time speed with --scenario, > 0 and <= {MAX_SPEEDUP:g} (default 5)")
     rc.add_argument("--namespace", default="", metavar="NS",
-                    help="the node's namespace (without --scenario): records NS/speed, NS/grade, NS/payload, "
-                         "NS/hop_monitor/* and /diagnostics")
+                    help="the node's namespace (without --scenario): records "
+                         + ", ".join(f"NS/{ch.topic}" for ch in INPUTS) + ", NS/hop_monitor/* and "
+                         + " ".join(ch.topic for ch in OUTPUTS if ch.topic.startswith("/")))
     rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     rc.add_argument("--overwrite", action="store_true")
     rc.add_argument("--compress", action="store_true", help="MCAP zstd chunk compression (sqlite3: .db3.zstd file compression)")
@@ -462,12 +412,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _scenarios() -> dict[str, str]:
-    from .bags.scenarios import describe
+    from .bags import describe
     return describe()
 
 
 def _cmd_synth(args: argparse.Namespace) -> int:
-    from .bags.replay import write_synth
+    from .bags import write_synth
     info = write_synth(args.out, args.scenario, seed=args.seed, storage=args.storage, rate_hz=args.rate_hz,
                        duration_s=args.duration, overwrite=args.overwrite, compress=args.compress)
     print(f"wrote {args.out} ({args.storage}): {info['description']}; {info['duration_s']:.0f} s at "
@@ -477,7 +427,7 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from .bags.replay import replay, write_replay_outputs
+    from .bags import replay, write_replay_outputs
     overrides = dict(parse_override(o) for o in args.set)
     out = args.out or f"replay_{Path(args.bag).name}"
     bag_dir, out_dir = Path(args.bag).resolve(), Path(out).resolve()
@@ -498,7 +448,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         bar.refresh()
     t0 = time.perf_counter()
     res = replay(args.bag, config=args.config, overrides=overrides,
-                 topics={"speed": args.speed_topic, "grade": args.grade_topic, "payload": args.payload_topic},
+                 topics={ch.name: getattr(args, f"{ch.name}_topic") for ch in INPUTS},
                  progress=progress, estimator=args.estimator)
     wall = time.perf_counter() - t0
     if bar:
@@ -545,21 +495,21 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     from .ros.play_record import record, record_live_demo
     if args.scenario:
-        from .bags.scenarios import SCENARIOS
+        from .bags import SCENARIOS
         info = record_live_demo(args.out, scenario=args.scenario, speedup=args.speedup, storage=args.storage,
                                 overrides=dict(SCENARIOS[args.scenario].overrides), overwrite=args.overwrite,
                                 compress=args.compress)
         what = "messages of the live node"
     else:
-        from .ros.play_record import DEFAULT_RECORD
-        ns = "/" + args.namespace.strip("/") if args.namespace.strip("/") else ""
-        topics = {(t if t == "/diagnostics" else ns + t): mt for t, mt in DEFAULT_RECORD.items()}
+        from .ros.play_record import record_topics
+        topics = record_topics(args.namespace)
         info = {}
         record(args.out, duration_s=args.duration, topics=topics, storage=args.storage, overwrite=args.overwrite,
                compress=args.compress, stats=info)
         what = "messages"
         if not info["messages"]:
-            sys.stderr.write(f"hop-monitor record: warning: nothing was published on {', '.join(topics)} "
+            sys.stderr.write(f"hop-monitor record: warning: nothing was published on "
+                             f"{', '.join(t.topic for t in topics)} "
                              f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}; a namespaced node needs "
                              "--namespace)\n")
     # stopped by Ctrl-C / SIGTERM: the bag is closed and complete up to then (as ros2 bag record), exit 0
@@ -570,7 +520,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .ros.demo import run_demo  # rclpy lives in the ros_* / node modules only
+    from .ros.demo import run_demo  # rclpy lives in hop_monitor.ros only
 
     if args.forever and args.duration is not None:
         raise HopMonitorError("--forever and --duration exclude each other (--forever runs until Ctrl-C)")

@@ -11,15 +11,16 @@ import time
 from typing import Any, Callable
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64
 
-from hop_monitor.ros.node import OUTPUT_QOS, VERDICT_QOS, HopMonitorNode
+from hop_monitor.monitor import INPUTS, OUTPUTS
 from hop_monitor.ros.demo import time_msg
+from hop_monitor.ros.messages import message_class
+from hop_monitor.ros.node import HopMonitorNode
+from hop_monitor.ros.qos import qos_profile
 
 DT = 0.05
 
@@ -36,17 +37,15 @@ class Harness:
         self.node = HopMonitorNode(context=self.ctx, namespace=namespace, parameter_overrides=params, cli_args=cli)
         self.drv = rclpy.create_node("test_driver", context=self.ctx)
         ns = namespace.rstrip("/")
-        topics = inputs or {k: f"{ns}/{k}" for k in ("speed", "grade", "payload")}
-        self.pub = {k: self.drv.create_publisher(Float64, t, qos_profile_sensor_data) for k, t in topics.items()}
+        topics = inputs or {ch.name: f"{ns}/{ch.topic}" for ch in INPUTS}
+        qos = {ch.name: ch.qos for ch in INPUTS}
+        self.pub = {k: self.drv.create_publisher(Float64, t, qos_profile(qos[k])) for k, t in topics.items()}
         self.pub_clock = self.drv.create_publisher(Clock, "/clock", 10)
-        self.out: dict[str, list] = {k: [] for k in ("margin", "robust_margin", "verdict", "modes", "max_safe_speed",
-                                                      "diagnostics")}
+        self.out: dict[str, list] = {ch.name: [] for ch in OUTPUTS}  # every output, by name
         base = f"{ns}/hop_monitor"
-        for name, typ in (("margin", Float64), ("robust_margin", Float64), ("max_safe_speed", Float64),
-                          ("modes", Float64MultiArray)):
-            self.drv.create_subscription(typ, f"{base}/{name}", self._rec(name), OUTPUT_QOS)
-        self.drv.create_subscription(String, f"{base}/verdict", self._rec("verdict"), VERDICT_QOS)
-        self.drv.create_subscription(DiagnosticArray, "/diagnostics", self._rec("diagnostics"), OUTPUT_QOS)
+        for ch in OUTPUTS:
+            self.drv.create_subscription(message_class(ch.msgtype), ch.resolved(base), self._rec(ch.name),
+                                         qos_profile(ch.qos))
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.ex.add_node(self.drv)

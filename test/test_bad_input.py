@@ -90,7 +90,7 @@ def refused(r: Run, *needles: str) -> str:
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     """A scratch directory with a regular file, a tiny grid, a small good bag and some broken bags."""
-    from hop_monitor.bags.replay import write_synth
+    from hop_monitor.bags import write_synth
 
     d = tmp_path_factory.mktemp("bad_input")
     (d / "afile").write_text("not a directory\n")

@@ -22,8 +22,9 @@ from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
+from hop_monitor.bags import TYPESTORE, open_writer, replay, rosbags_qos, write_replay_outputs, write_synth
 from hop_monitor.bags.format import dump_yaml
-from hop_monitor.bags.replay import TYPESTORE, latched_qos, open_writer, replay, write_replay_outputs, write_synth
+from hop_monitor.monitor import QosKind
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.parent.relative_to(REPO / "bags").as_posix() for p in (REPO / "bags").glob("*/*/metadata.yaml"))
@@ -259,7 +260,7 @@ def test_open_writer_keeps_its_signature_and_empty_qos(tmp_path):
         bag = tmp_path / storage
         with open_writer(bag, storage, compress=False) as w:
             c = w.add_connection("/x", "std_msgs/msg/String", typestore=TYPESTORE)
-            d = w.add_connection("/y", "std_msgs/msg/String", typestore=TYPESTORE, offered_qos_profiles=[latched_qos()])
+            d = w.add_connection("/y", "std_msgs/msg/String", typestore=TYPESTORE, offered_qos_profiles=[rosbags_qos(QosKind.LATCHED)])
             for conn, s in ((c, "a"), (d, "b")):
                 w.write(conn, 5, TYPESTORE.serialize_cdr(TYPESTORE.types["std_msgs/msg/String"](data=s), "std_msgs/msg/String"))
         info = metadata(bag)

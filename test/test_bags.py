@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 
-from hop_monitor.bags.replay import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
+from hop_monitor.bags import TYPESTORE, open_writer, replay, summarize, write_replay_outputs, write_synth
 from hop_monitor.errors import BagError
 from hop_monitor.ros.demo import stop_node
 
@@ -59,9 +59,9 @@ def rle(seq):
 
 def _node_style(name: str, estimator: str = "compiled"):
     """The bag fed the way the node feeds its monitor: feed per message, step per tick."""
-    from hop_monitor.bags.replay import read_inputs
-    from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings
+    from hop_monitor.bags import read_inputs
     from hop_monitor.model.truck import load_truck
+    from hop_monitor.monitor import INPUT_NAMES, Monitor, MonitorSettings
 
     truck, params = load_truck(SHIPPED[name])
     msgs, _ = read_inputs(BAGS / name, params)
@@ -75,7 +75,7 @@ def _node_style(name: str, estimator: str = "compiled"):
         while k < len(msgs) and msgs.receive_ns[k] <= tick:
             rs = int(msgs.receive_ns[k]) * 1e-9
             st = msgs.stamp_s[k]
-            mon.feed(INPUTS[msgs.which[k]], rs if np.isnan(st) else float(st), float(msgs.value_si[k]), rs)
+            mon.feed(INPUT_NAMES[msgs.which[k]], rs if np.isnan(st) else float(st), float(msgs.value_si[k]), rs)
             k += 1
         out.append(mon.step(tick * 1e-9))
     return out
@@ -221,6 +221,92 @@ def test_results_bag_holds_inputs_and_outputs_with_qos(tmp_path):
     assert {"timeline.csv", "summary.json", "results_bag"} <= files
 
 
+# sha256 over (topic, bag time, CDR bytes) of every message of the results bag of a shipped bag, as the
+# code before the bags package was split wrote it; it changes only with the expected summaries (a model change)
+RESULTS_BAG_DIGESTS = {"synth/steep_loaded_descent": (12219, "4bd855344e625f4c9ec81fe9decc44ecaaead9345561198b0c39aa804dfdffe7"),
+                       "live/unstable": (10558, "737f232d55d0b876ff055a01fa7d21b33a10ee705f64a3e954d67ce56d3b4bcc")}
+
+
+@pytest.mark.parametrize("name", sorted(RESULTS_BAG_DIGESTS))
+def test_results_bag_messages_are_those_of_the_reference_run(tmp_path, name):
+    import hashlib
+
+    write_replay_outputs(replayed(name), tmp_path, plot=False)
+    msgs = _messages(tmp_path / "results_bag")
+    digest = hashlib.sha256()
+    for c, t_ns, raw in msgs:
+        digest.update(c.topic.encode() + b"\0" + str(t_ns).encode() + b"\0" + bytes(raw))
+    assert (len(msgs), digest.hexdigest()) == RESULTS_BAG_DIGESTS[name]
+
+
+def test_results_bag_writes_every_output_channel_by_its_publish_rule(tmp_path):
+    """Each OutputChannel on its resolved topic with its type and QoS; every-cycle outputs once per cycle with
+    the cycle's values, the verdict when it changes, /diagnostics when DiagnosticsThrottle says so."""
+    from hop_monitor.bags import rosbags_qos
+    from hop_monitor.monitor import OUTPUTS, RESULTS_NODE_NAME, DiagnosticsThrottle, Publish, diagnostic_statuses
+
+    res = replayed("live/steep_loaded_descent")
+    write_replay_outputs(res, tmp_path, plot=False)
+    bag = tmp_path / "results_bag"
+    r = Reader(bag)
+    r.open()
+    conns = {c.topic: c for c in r.connections}
+    r.close()
+    assert {ch.publish for ch in OUTPUTS} == set(Publish)
+    for ch in OUTPUTS:
+        c = conns[ch.resolved()]
+        assert c.msgtype == ch.msgtype and c.ext.offered_qos_profiles == [rosbags_qos(ch.qos)], ch.name
+    stamps = [int(round(x.time_s * 1e9)) for x in res.results]
+    got = {}
+    for c, t_ns, raw in _messages(bag):
+        got.setdefault(c.topic, []).append((t_ns, TYPESTORE.deserialize_cdr(raw, c.msgtype)))
+    same = lambda a, b: a == b or (np.isnan(a) and np.isnan(b))  # noqa: E731
+    for topic, field in (("margin", "margin"), ("robust_margin", "robust_margin"), ("max_safe_speed", "max_safe_speed_mps")):
+        seen = got[f"{RESULTS_NODE_NAME}/{topic}"]
+        assert [t for t, _ in seen] == stamps
+        assert all(same(m.data, getattr(x, field)) for (_, m), x in zip(seen, res.results)), topic
+    modes = got[f"{RESULTS_NODE_NAME}/modes"]
+    assert [t for t, _ in modes] == stamps
+    for (_, m), x in zip(modes, res.results):
+        assert [d.size for d in m.layout.dim] == [len(x.modes), 6]
+        assert m.data.tolist() == [v for mode in x.modes for v in mode.as_row()]
+    changes = [(t, x.verdict.name) for t, x in zip(stamps, res.results)]
+    changes = [c for i, c in enumerate(changes) if i == 0 or changes[i - 1][1] != c[1]]
+    assert [(t, m.data) for t, m in got[f"{RESULTS_NODE_NAME}/verdict"]] == changes
+    throttle = DiagnosticsThrottle()
+    due = [(t, x) for t, x in zip(stamps, res.results) if throttle.due(x, res.settings.diagnostics_period_s)]
+    diag = got["/diagnostics"]
+    assert len(res.results) > len(diag) > 1 and [t for t, _ in diag] == [t for t, _ in due]
+    for (t, m), (_, x) in zip(diag, due):
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+        want = diagnostic_statuses(x, res.truck.id, res.info["topics"], RESULTS_NODE_NAME)
+        assert [(s.name, s.level, s.message, s.hardware_id, {kv.key: kv.value for kv in s.values}) for s in m.status] \
+            == [(n, int(lv), msg, hw, {k: str(v) for k, v in vals.items()}) for n, lv, msg, hw, vals in want]
+
+
+def test_array_conversions_equal_the_node_conversion_bit_for_bit():
+    """read_inputs converts whole columns; each input and unit gives what ``InputChannel.converter`` (the node's
+    per-message reading_to_si) gives, NaN, +-inf and overflowing readings included."""
+    from hop_monitor.bags.inputs import to_si
+    from hop_monitor.model.params import ALL_PARAMS
+    from hop_monitor.monitor import INPUTS
+
+    rng = np.random.default_rng(0)
+    readings = np.concatenate([rng.normal(0, 30, 2000), rng.uniform(-1e3, 1e3, 2000), [0.0, -0.0, np.nan, np.inf, -np.inf,
+                               1e306, -1e306, 1e-310, 5e-324, 1.7e308, -1.7e308, 100.0, -100.0, 45.0]])
+    choices = {p.name: p.choices for p in ALL_PARAMS}
+    checked = 0
+    for ch in INPUTS:
+        for unit in (choices[ch.unit_param] if ch.unit_param else (None,)):
+            params = {ch.unit_param: unit} if ch.unit_param else {}
+            convert = ch.converter(params)
+            want = np.array([convert(x) for x in readings])
+            got = to_si(ch, params, readings.copy())
+            assert got.dtype == np.float64 and np.array_equal(got.view(np.int64), want.view(np.int64)), (ch.name, unit)
+            checked += 1
+    assert checked >= 6
+
+
 def test_replay_cli_writes_report(tmp_path):
     out = cli("replay", str(BAGS / "synth/steep_loaded_descent"), "--out", str(tmp_path / "r"), "--no-progress")
     assert out.returncode == 0, out.stderr
@@ -353,7 +439,9 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from hop_monitor.ros.node import VERDICT_QOS
+    from hop_monitor.monitor import output_channel
+    from hop_monitor.ros.qos import qos_profile
+    VERDICT_QOS = qos_profile(output_channel("verdict").qos)
 
     clock = [0.0]
     changes: list[tuple[float, str]] = []
@@ -456,7 +544,9 @@ def test_looped_play_resets_the_live_node(tmp_path):
     """`play --loop` sends /clock back at every loop: the node resets filters and hysteresis each time."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from hop_monitor.ros.node import OUTPUT_QOS
+    from hop_monitor.monitor import output_channel
+    from hop_monitor.ros.qos import qos_profile
+    OUTPUT_QOS = qos_profile(output_channel("diagnostics").qos)
 
     bag = tmp_path / "short"
     write_synth(bag, "steep_loaded_descent", duration_s=8)

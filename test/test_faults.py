@@ -17,7 +17,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64
 
-from hop_monitor.ros.node import OUTPUT_QOS
+from hop_monitor.monitor import output_channel
+from hop_monitor.ros.qos import qos_profile
 from hop_monitor.ros.demo import time_msg
 from hop_monitor.model.stability import DiagnosticLevel
 from ros_harness import Harness, kv
@@ -142,7 +143,8 @@ class _Listener:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("fault_listener", context=self.ctx)
         self.diag: list = []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, OUTPUT_QOS)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append,
+                                      qos_profile(output_channel("diagnostics").qos))
         self.pubs = {k: self.node.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
         self.ex = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)

@@ -21,7 +21,7 @@ import pytest
 import yaml
 from rosbags.rosbag2 import Reader
 
-from hop_monitor.bags.replay import TYPESTORE, open_writer, write_synth
+from hop_monitor.bags import TYPESTORE, open_writer, write_synth
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / "bags"
@@ -227,7 +227,9 @@ def test_record_scenario_stopped_by_ctrl_c_writes_a_complete_bag(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64
 
-    from hop_monitor.ros.node import OUTPUT_QOS
+    from hop_monitor.monitor import output_channel
+    from hop_monitor.ros.qos import qos_profile
+    OUTPUT_QOS = qos_profile(output_channel("margin").qos)
 
     bag = tmp_path / "live"
     proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "record", "--out", str(bag), "--scenario",

@@ -11,8 +11,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 
-from hop_monitor.monitor.pipeline import MonitorSettings
-from hop_monitor.ros.node import VERDICT_QOS
+from hop_monitor.monitor import MonitorSettings
+from hop_monitor.monitor import output_channel
+from hop_monitor.ros.qos import qos_profile
 from hop_monitor.model.operating_point import grade_percent_to_rad
 from hop_monitor.model.stability import DiagnosticLevel, evaluate
 from hop_monitor.model.truck import load_truck
@@ -123,7 +124,8 @@ def test_late_subscriber_gets_latched_verdict(harness):
     h.run(1.0, 11.1, -10.0, 227.0)
     h.settle()
     late = []
-    h.drv.create_subscription(String, "/hop_monitor/verdict", lambda m: late.append(m.data), VERDICT_QOS)
+    h.drv.create_subscription(String, "/hop_monitor/verdict", lambda m: late.append(m.data),
+                              qos_profile(output_channel("verdict").qos))
     h.wait_for(lambda: late, what="latched verdict")
     assert late == ["POTENTIALLY_UNSTABLE"]
 

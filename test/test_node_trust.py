@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hop_monitor.monitor.pipeline import INPUTS, Monitor, MonitorSettings
+from hop_monitor.monitor import INPUT_NAMES as INPUTS, Monitor, MonitorSettings
 from hop_monitor.ros.demo import stop_node
 from hop_monitor.model.stability import DiagnosticLevel
 
@@ -126,7 +126,7 @@ def test_recent_window_restarts_after_the_clock_goes_back(truck):
 def test_results_bag_statuses_carry_the_offline_node_name(tmp_path):
     from rosbags.rosbag2 import Reader
 
-    from hop_monitor.bags.replay import TYPESTORE, replay, write_replay_outputs, write_synth
+    from hop_monitor.bags import TYPESTORE, replay, write_replay_outputs, write_synth
 
     bag = tmp_path / "short"
     write_synth(bag, "steep_loaded_descent", duration_s=6)
@@ -210,12 +210,14 @@ class _Listener:
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Float64
 
-        from hop_monitor.ros.node import OUTPUT_QOS
+        from hop_monitor.monitor import output_channel
+        from hop_monitor.ros.qos import qos_profile
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node("trust_listener", context=self.ctx)
         self.diag: list = []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, OUTPUT_QOS)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append,
+                                      qos_profile(output_channel("diagnostics").qos))
         self.pubs = {k: self.node.create_publisher(Float64, k, qos_profile_sensor_data) for k in INPUTS}
         self.clock = self.node.create_publisher(Clock, "/clock", 10)
         self.Float64, self.Clock = Float64, Clock

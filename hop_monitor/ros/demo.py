@@ -2,8 +2,9 @@
 
 Starts ``hop_monitor_node`` as its own process with ``use_sim_time``; this
 process publishes ``/clock`` (running ``speedup`` times faster than the wall),
-the haul-cycle telemetry on ``/speed``, ``/grade``, ``/payload``, and prints
-what the node publishes.
+the haul-cycle telemetry on every input of ``monitor.INPUTS`` (``/speed``,
+``/grade``, ``/payload``), and prints what the node publishes on ``~/margin``,
+``~/verdict`` and ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -18,16 +19,14 @@ from typing import Callable
 
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, String
 
+from ..bags import generate
 from ..errors import HopMonitorError
-from ..monitor.pipeline import format_number as _fmt
-from .node import OUTPUT_QOS, VERDICT_QOS
-from ..bags.scenarios import generate
+from ..monitor import INPUTS, OUTPUTS, format_number as _fmt, output_channel
+from .messages import float64, message_class
+from .qos import qos_profile
 
 __all__ = ["run_demo", "TelemetryPublisher", "ensure_local_discovery", "time_msg", "spawn_node", "stop_node"]
 
@@ -75,14 +74,17 @@ def time_msg(t_s: float) -> Time:
 
 
 class TelemetryPublisher(Node):
-    """Publishes /clock and a scenario's speed (m/s), grade (%), payload (t) as Float64."""
+    """Publishes /clock and a scenario's inputs (speed m/s, grade %, payload t: each input's default units)
+    in each input's default message form, std_msgs/Float64."""
 
     def __init__(self, scenario: str = "haul_cycle", seed: int = 0, loops: int = 1, rate_hz: float = 20.0,
                  **kw) -> None:
         super().__init__("hop_monitor_telemetry", **kw)
         self.tel = generate(scenario, seed=seed, loops=loops, rate_hz=rate_hz)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.pubs = {k: self.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
+        assert all(ch.forms[0].msgtype == "std_msgs/msg/Float64" for ch in INPUTS), "telemetry is published as Float64"
+        self.pubs = {ch.name: self.create_publisher(message_class(ch.forms[0].msgtype), ch.topic, qos_profile(ch.qos))
+                     for ch in INPUTS}
         self.index = 0
         self.t0 = 1000.0  # sim time at scenario start (non-zero: 0 means "unset" in ROS)
 
@@ -98,16 +100,19 @@ class TelemetryPublisher(Node):
             i = self.index
             for key, pub in self.pubs.items():
                 if tel.sent[key][i]:
-                    pub.publish(Float64(data=float(tel.meas[key][i])))
+                    pub.publish(float64(float(tel.meas[key][i])))
             self.index += 1
 
 
 class _Echo(Node):
-    def __init__(self, on_margin: Callable, on_verdict: Callable, on_diag: Callable, **kw) -> None:
+    """Subscribes to the outputs named in ``handlers`` (output name -> callback), each with its QoS."""
+
+    def __init__(self, handlers: dict[str, Callable], **kw) -> None:
         super().__init__("hop_monitor_demo_echo", **kw)
-        self.create_subscription(Float64, "/hop_monitor/margin", on_margin, OUTPUT_QOS)
-        self.create_subscription(String, "/hop_monitor/verdict", on_verdict, VERDICT_QOS)
-        self.create_subscription(DiagnosticArray, "/diagnostics", on_diag, OUTPUT_QOS)
+        for ch in OUTPUTS:
+            if ch.name in handlers:
+                self.create_subscription(message_class(ch.msgtype), ch.resolved(), handlers[ch.name],
+                                         qos_profile(ch.qos))
 
 
 def run_demo(duration_s: float | None = None, forever: bool = False, speedup: float = 10.0,
@@ -121,11 +126,12 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     state = {"sim_t": 0.0, "last_echo": -1e9, "verdicts": [], "margin": None}
+    margin_topic, verdict_topic = output_channel("margin").resolved(), output_channel("verdict").resolved()
 
-    def on_margin(msg: Float64) -> None:
+    def on_margin(msg) -> None:  # std_msgs/Float64
         state["margin"] = msg.data
 
-    def on_diag(msg: DiagnosticArray) -> None:
+    def on_diag(msg) -> None:  # diagnostic_msgs/DiagnosticArray
         # The node publishes a cycle's margin, then (at 1 Hz and on every change) its diagnostics:
         # the comment is that status's message, shown only beside the margin of the same cycle
         # (its "margin" key-value formats the same number), and never cut.
@@ -137,16 +143,16 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
                 kv = {v.key: v.value for v in st.values}
                 if kv.get("margin") == _fmt(m):
                     state["last_echo"] = state["sim_t"]
-                    print(f"# /hop_monitor/margin  (t = {state['sim_t']:6.1f} s)   {st.message}", file=out)
+                    print(f"# {margin_topic}  (t = {state['sim_t']:6.1f} s)   {st.message}", file=out)
                     print(f"data: {_yaml_float(m)}\n---", file=out, flush=True)
 
-    def on_verdict(msg: String) -> None:
+    def on_verdict(msg) -> None:  # std_msgs/String
         state["verdicts"].append((round(state["sim_t"], 1), msg.data))
-        print(f"# /hop_monitor/verdict  (t = {state['sim_t']:6.1f} s)", file=out)
+        print(f"# {verdict_topic}  (t = {state['sim_t']:6.1f} s)", file=out)
         print(f"data: {msg.data}\n---", file=out, flush=True)
 
     pub = TelemetryPublisher(context=ctx, loops=1000 if forever else 1)
-    echo = _Echo(on_margin, on_verdict, on_diag, context=ctx)
+    echo = _Echo({"margin": on_margin, "verdict": on_verdict, "diagnostics": on_diag}, context=ctx)
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(pub)
     executor.add_node(echo)
@@ -155,7 +161,8 @@ def run_demo(duration_s: float | None = None, forever: bool = False, speedup: fl
     try:
         # wait until the node is up and subscribed (discovery on loopback)
         deadline = time.monotonic() + 30
-        while pub.pubs["speed"].get_subscription_count() == 0 or echo.count_publishers("/hop_monitor/margin") == 0:
+        while (any(p.get_subscription_count() == 0 for p in pub.pubs.values())
+               or echo.count_publishers(margin_topic) == 0):
             if time.monotonic() > deadline or node_proc.poll() is not None:
                 print("hop-monitor demo: error: hop_monitor_node did not come up", file=sys.stderr)
                 return 1

@@ -1,9 +1,10 @@
 """``hop_monitor_node``: the rclpy shell around ``monitor.Monitor`` (README "The node").
 
-Inputs (relative, remappable, sensor-data QoS, QoS overridable): ``speed``,
-``grade``, ``payload``. Outputs: ``~/margin``, ``~/robust_margin``,
-``~/verdict`` (latched), ``~/modes``, ``~/max_safe_speed``, ``/diagnostics``.
-All physics is in the core; this module converts units and messages only.
+It subscribes to every input of ``monitor.INPUTS`` (relative, remappable, sensor-data QoS, QoS
+overridable: ``speed``, ``grade``, ``payload``) and publishes every output of ``monitor.OUTPUTS``
+by its publish rule (``~/margin``, ``~/robust_margin``, ``~/max_safe_speed``, ``~/verdict`` latched,
+``~/modes``, ``/diagnostics``). All physics is in the core; this module converts messages only
+(``ros.messages``, QoS from ``ros.qos``).
 """
 
 from __future__ import annotations
@@ -13,12 +14,10 @@ import math
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -26,26 +25,23 @@ from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from ..errors import ConfigError
-from ..monitor.pipeline import (BACKWARD_JUMP_S, INPUTS, MODE_FIELDS, CycleResult, DiagnosticsThrottle, Monitor,
-                      MonitorSettings, diagnostic_statuses, grade_to_rad, payload_to_kg, reading_to_si, status_name)
+from ..monitor import (BACKWARD_JUMP_S, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel, Monitor,
+                       MonitorSettings, OutputChannel, OutputContext, Publish, status_name)
 from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
 from ..model.stability import DiagnosticLevel
 from ..model.truck import TruckDescription
+from .messages import DIAGNOSTIC_ARRAY, STALE_VALUES, Builder, builder, cleared_values, diagnostic_array, message_class
+from .qos import qos_profile, subscription_qos
 
-__all__ = ["HopMonitorNode", "main", "OUTPUT_QOS", "VERDICT_QOS"]
+__all__ = ["HopMonitorNode", "main"]
 
-OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Settings that may change while the node runs (the rest are read-only).
 LIVE = {p.name for p in ALL_PARAMS if not p.read_only}
 # use_sim_time with no /clock for this many wall seconds: a STALE status says so (checked every period)
@@ -105,20 +101,31 @@ def _cli_param_names(args: Sequence[str]) -> set[str]:
     return out
 
 
-def _sensor_qos() -> dict[str, Any]:
-    """Sensor-data QoS (best effort, keep last 5, volatile), overridable per topic, as a fresh object."""
-    base = qos_profile_sensor_data
-    profile = QoSProfile(history=base.history, depth=base.depth, reliability=base.reliability,
-                         durability=base.durability)
-    return {"qos_profile": profile, "qos_overriding_options": QoSOverridingOptions.with_default_policies()}
+@dataclass(slots=True)
+class _Output:
+    """One output of ``monitor.OUTPUTS`` on this node: its publisher, message builder and publish state
+    (the channel's rule, value and the publisher's publish are kept bound: the cycle loop reads them)."""
+
+    channel: OutputChannel
+    publisher: Any  # rclpy Publisher
+    build: Builder
+    rule: Publish = Publish.EVERY_CYCLE
+    value: Callable[[CycleResult, OutputContext], Any] | None = None
+    publish: Callable[[Any], None] | None = None
+    last: Any = None  # Publish.ON_CHANGE: the value last published (None: nothing yet)
+    throttle: DiagnosticsThrottle | None = None  # Publish.THROTTLED
+
+    def __post_init__(self) -> None:
+        self.rule, self.value, self.publish = self.channel.publish, self.channel.value, self.publisher.publish
+        if self.rule is Publish.THROTTLED:
+            self.throttle = DiagnosticsThrottle()
 
 
-def _stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+_EVERY_CYCLE, _ON_CHANGE = Publish.EVERY_CYCLE, Publish.ON_CHANGE  # (module globals: read once a cycle each)
 
 
 class HopMonitorNode(Node):
-    """Subscribes to speed/grade/payload, publishes margin, verdict, modes, advisory, diagnostics."""
+    """Subscribes to every ``monitor.INPUTS`` channel, publishes every ``monitor.OUTPUTS`` channel."""
 
     def __init__(self, *, global_args: Sequence[str] | None = None, **node_kwargs: Any) -> None:
         """``global_args``: the process command line rclpy.init was given (default ``sys.argv``, as
@@ -169,35 +176,19 @@ class HopMonitorNode(Node):
         self.monitor = Monitor(self.truck, MonitorSettings.from_params(params))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        # ---- inputs: each subscription gets its own profile object, because rclpy applies
-        # qos_overrides.* in place (a shared qos_profile_sensor_data would carry one topic's
-        # override to the others, and to the whole process)
-        speed_type = params["input.speed_type"]
-        if speed_type == "odometry":
-            self.create_subscription(Odometry, "speed", lambda m: self._feed_stamped(
-                "speed", m.header.stamp, m.twist.twist.linear.x), **_sensor_qos())
-        elif speed_type == "twist_stamped":
-            self.create_subscription(TwistStamped, "speed", lambda m: self._feed_stamped(
-                "speed", m.header.stamp, m.twist.linear.x), **_sensor_qos())
-        else:
-            self.create_subscription(Float64, "speed", lambda m: self._feed_now("speed", m.data), **_sensor_qos())
-        grade_unit, payload_unit = params["input.grade_unit"], params["input.payload_unit"]
-        self.create_subscription(Float64, "grade", lambda m: self._feed_now(
-            "grade", reading_to_si(grade_to_rad, m.data, grade_unit)), **_sensor_qos())
-        self.create_subscription(Float64, "payload", lambda m: self._feed_now(
-            "payload", reading_to_si(payload_to_kg, m.data, payload_unit)), **_sensor_qos())
+        # ---- inputs: each subscription gets its own profile object (ros.qos: rclpy applies
+        # qos_overrides.* in place)
+        for channel in INPUTS:
+            self._subscribe(channel, params)
+        self._input_topics = {ch.name: self.resolve_topic_name(ch.topic) for ch in INPUTS}
 
         # ---- outputs
-        self.pub_margin = self.create_publisher(Float64, "~/margin", OUTPUT_QOS)
-        self.pub_robust = self.create_publisher(Float64, "~/robust_margin", OUTPUT_QOS)
-        self.pub_verdict = self.create_publisher(String, "~/verdict", VERDICT_QOS)
-        self.pub_modes = self.create_publisher(Float64MultiArray, "~/modes", OUTPUT_QOS)
-        self.pub_safe = self.create_publisher(Float64, "~/max_safe_speed", OUTPUT_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", OUTPUT_QOS)
+        self._outputs = [_Output(ch, self.create_publisher(message_class(ch.msgtype), ch.topic, qos_profile(ch.qos)),
+                                 builder(ch.msgtype)) for ch in OUTPUTS]
+        self._output_context = OutputContext(node_name=self.fqn, hardware_id=self.truck.id,
+                                             input_topics=self._input_topics)
+        self._stamp = lambda: self.get_clock().now().to_msg()  # a header's stamp, read only when one is built
         self.last_result: CycleResult | None = None
-        self._last_verdict: str | None = None
-        self._diag_throttle = DiagnosticsThrottle()
-        self._input_topics = {n: self.resolve_topic_name(n) for n in INPUTS}
         self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
         # a backward jump of the ROS clock (looped bag with /clock) resets filters and hysteresis now
         self._jump_handle = self.get_clock().create_jump_callback(
@@ -212,8 +203,7 @@ class HopMonitorNode(Node):
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
-            f"{params['monitor.zeta_sm']:g}; inputs {self.resolve_topic_name('speed')}, "
-            f"{self.resolve_topic_name('grade')}, {self.resolve_topic_name('payload')}; "
+            f"{params['monitor.zeta_sm']:g}; inputs {', '.join(self._input_topics.values())}; "
             f"{params['estimator.backend']} input filters")
 
     def _coerce_overrides(self) -> None:
@@ -225,14 +215,27 @@ class HopMonitorNode(Node):
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _subscribe(self, channel: InputChannel, params: dict[str, Any]) -> None:
+        """The input's subscription, in the message form its type parameter selects; its reading is
+        converted to SI with the unit its unit parameter names."""
+        form, to_si, name = channel.form(params), channel.converter(params), channel.name
+        if form.stamped:
+            def on_message(msg) -> None:
+                self._feed_stamped(name, form.stamp_s(msg), to_si(form.reading(msg)))
+        else:
+            def on_message(msg) -> None:
+                self._feed_now(name, to_si(form.reading(msg)))
+        self.create_subscription(message_class(form.msgtype), channel.topic, on_message,
+                                 **subscription_qos(channel.qos))
+
     def _feed_now(self, name: str, value: float) -> None:
         now = self.now_s()
         self.monitor.feed(name, now, value, now)
 
-    def _feed_stamped(self, name: str, stamp, value: float) -> None:
+    def _feed_stamped(self, name: str, stamp_s: float, value: float) -> None:
+        """``stamp_s``: header.stamp in seconds; 0 (unset) means the time of receipt."""
         now = self.now_s()
-        t = _stamp_s(stamp)
-        self.monitor.feed(name, t if t > 0 else now, value, now)
+        self.monitor.feed(name, stamp_s if stamp_s > 0 else now, value, now)
 
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, changes: Sequence[rclpy.parameter.Parameter]) -> SetParametersResult:
@@ -268,22 +271,29 @@ class HopMonitorNode(Node):
         self.publish_result(r)
 
     def publish_result(self, r: CycleResult) -> None:
-        self.pub_margin.publish(Float64(data=r.margin))
-        self.pub_robust.publish(Float64(data=r.robust_margin))
-        self.pub_safe.publish(Float64(data=r.max_safe_speed_mps))
-        if r.verdict.name != self._last_verdict:  # latched: publish on change
-            self.pub_verdict.publish(String(data=r.verdict.name))
-            self._last_verdict = r.verdict.name
-        rows = [x for m in r.modes for x in m.as_row()]
-        self.pub_modes.publish(Float64MultiArray(data=rows, layout=_modes_layout(len(r.modes))))
-        if self._diag_throttle.due(r, self.monitor.settings.diagnostics_period_s):
-            self.pub_diag.publish(self._diagnostics(r))
+        """Every output by its publish rule (monitor.channels.Publish)."""
+        ctx, stamp = self._output_context, self._stamp
+        for out in self._outputs:
+            rule = out.rule
+            if rule is _EVERY_CYCLE:
+                out.publish(out.build(out.value(r, ctx), stamp))
+            elif rule is _ON_CHANGE:
+                value = out.value(r, ctx)
+                if value != out.last:
+                    out.publish(out.build(value, stamp))
+                    out.last = value
+            elif out.throttle.due(r, self.monitor.settings.diagnostics_period_s):  # Publish.THROTTLED
+                out.publish(out.build(out.value(r, ctx), stamp))
 
-    def _diagnostics(self, r: CycleResult) -> DiagnosticArray:
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [_status(*st) for st in diagnostic_statuses(r, self.truck.id, self._input_topics, self.fqn)]
-        return msg
+    def _publish_stale_values(self, *, again: bool) -> None:
+        """The held outputs' "no current value" (messages.STALE_VALUES: NaN numbers, verdict STALE); an
+        on-change output already saying it is published again only if ``again``."""
+        for out in self._outputs:
+            value = STALE_VALUES.get(out.channel.msgtype, None)
+            if value is None or (out.channel.publish is Publish.ON_CHANGE and out.last == value and not again):
+                continue
+            out.publisher.publish(out.build(value, self._stamp))
+            out.last = value
 
     def publish_final_stale(self, how: str = "(node destroyed)") -> None:
         """Last word before exit, once: every status the node publishes (power hop and each input) again as
@@ -291,28 +301,26 @@ class HopMonitorNode(Node):
         if self._final_sent:
             return
         self._final_sent = True
-        r = self.last_result
-        if r is not None:
-            statuses = [(name, values) for name, _, _, _, values in
-                        diagnostic_statuses(r, self.truck.id, self._input_topics, self.fqn)]
-        else:  # stopped before the first cycle
-            statuses = [(status_name(self.fqn, "power hop"), {})] + [
-                (status_name(self.fqn, f"input {topic}"), {}) for topic in self._input_topics.values()]
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [_status(name, DiagnosticLevel.STALE, f"STALE: monitor stopped {how}", self.truck.id,
-                              _cleared(values)) for name, values in statuses]
-        self.pub_diag.publish(msg)
-        self.pub_verdict.publish(String(data="STALE"))
-        self._last_verdict = "STALE"
-        for pub in (self.pub_margin, self.pub_robust, self.pub_safe):
-            pub.publish(Float64(data=math.nan))
-        for pub in (self.pub_diag, self.pub_verdict):  # reliable: let subscribers have it before we go
-            pub.wait_for_all_acked(Duration(seconds=0.5))
+        r, ctx = self.last_result, self._output_context
+        for out in self._outputs:
+            if out.channel.msgtype != DIAGNOSTIC_ARRAY:
+                continue
+            if r is not None:
+                statuses = [(name, values) for name, _, _, _, values in out.channel.value(r, ctx)]
+            else:  # stopped before the first cycle
+                statuses = [(status_name(self.fqn, "power hop"), {})] + [
+                    (status_name(self.fqn, f"input {topic}"), {}) for topic in self._input_topics.values()]
+            out.publisher.publish(out.build([(name, DiagnosticLevel.STALE, f"STALE: monitor stopped {how}",
+                                              self.truck.id, cleared_values(values)) for name, values in statuses],
+                                            self._stamp))
+        self._publish_stale_values(again=True)
+        for out in self._outputs:  # the held state (latched verdict, statuses): let subscribers have it
+            if out.channel.publish is not Publish.EVERY_CYCLE:
+                out.publisher.wait_for_all_acked(Duration(seconds=0.5))
 
     def destroy_node(self) -> None:
         """Destroying the node (shutdown, a test, a launch stop) publishes the final STALE statuses first."""
-        if not self._final_sent and getattr(self, "pub_diag", None) is not None:
+        if not self._final_sent and getattr(self, "_outputs", None):
             try:
                 if self.context.ok():
                     self.publish_final_stale()
@@ -330,10 +338,13 @@ class HopMonitorNode(Node):
 
     def _clock_back(self) -> None:
         """Cycles run again: the next one publishes its diagnostics at once (replacing the no-/clock STALE
-        status); its verdict differs from the watchdog's STALE in _last_verdict, so it is republished."""
+        status); its verdict differs from the watchdog's STALE (the verdict output's last value), so it is
+        republished."""
         if self._clock_outputs_stale:
             self._clock_outputs_stale = False
-            self._diag_throttle = DiagnosticsThrottle()
+            for out in self._outputs:
+                if out.throttle is not None:
+                    out.throttle = DiagnosticsThrottle()
 
     def _publish_clock_stale(self) -> None:
         """No /clock: no cycle can replace the last outputs, so say STALE instead of holding them: the latched
@@ -341,11 +352,7 @@ class HopMonitorNode(Node):
         if self._clock_outputs_stale:
             return
         self._clock_outputs_stale = True
-        if self._last_verdict != "STALE":
-            self.pub_verdict.publish(String(data="STALE"))
-            self._last_verdict = "STALE"
-        for pub in (self.pub_margin, self.pub_robust, self.pub_safe):
-            pub.publish(Float64(data=math.nan))
+        self._publish_stale_values(again=False)
 
     def _check_clock(self) -> None:
         """Steady-clock timer: with use_sim_time and no /clock for CLOCK_TIMEOUT_S wall seconds the cycle
@@ -376,36 +383,11 @@ class HopMonitorNode(Node):
         if now - self._clock_missing_since < max(self.monitor.settings.diagnostics_period_s, CLOCK_WATCHDOG_PERIOD_S):
             return
         self._clock_missing_since = now
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [_status(status_name(self.fqn, "power hop"), DiagnosticLevel.STALE, f"STALE: {text}",
-                              self.truck.id, {"margin": "nan", "use_sim_time": "true",
-                                              "seconds_without_clock": f"{quiet:.1f}"})]
-        self.pub_diag.publish(msg)
-
-
-def _modes_layout(n: int):
-    from std_msgs.msg import MultiArrayLayout
-    return MultiArrayLayout(dim=[
-        MultiArrayDimension(label="mode", size=n, stride=n * len(MODE_FIELDS)),
-        MultiArrayDimension(label=",".join(MODE_FIELDS) + " (label: 0=bounce, 1=pitch)", size=len(MODE_FIELDS),
-                            stride=len(MODE_FIELDS))], data_offset=0)
-
-
-def _cleared(values: dict[str, str]) -> dict[str, str]:
-    """Key-values of a status that is no longer current: every number becomes "nan" (text stays)."""
-    def numeric(v: str) -> bool:
-        try:
-            float(v)
-            return True
-        except (TypeError, ValueError):
-            return False
-    return {k: ("nan" if numeric(v) else v) for k, v in values.items()}
-
-
-def _status(name: str, level: DiagnosticLevel, message: str, hardware_id: str, values: dict[str, str]) -> DiagnosticStatus:
-    return DiagnosticStatus(level=bytes([int(level)]), name=name, message=message, hardware_id=hardware_id,
-                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        status = (status_name(self.fqn, "power hop"), DiagnosticLevel.STALE, f"STALE: {text}", self.truck.id,
+                  {"margin": "nan", "use_sim_time": "true", "seconds_without_clock": f"{quiet:.1f}"})
+        for out in self._outputs:
+            if out.channel.msgtype == DIAGNOSTIC_ARRAY:
+                out.publisher.publish(diagnostic_array([status], self._stamp()))
 
 
 def spin_until_signal(node: Node, executor: SingleThreadedExecutor, stop: Callable[[], bool]) -> None:

@@ -1,7 +1,8 @@
 """rclpy tools: ``play`` a bag live with /clock, ``record`` topics into a bag (rosbags writes it).
 
 These are the stand-ins for ``ros2 bag play --clock`` and ``ros2 bag record`` (no ros2 CLI here).
-Messages stay serialized end to end: rosbags CDR bytes are published and received as-is.
+Messages stay serialized end to end: rosbags CDR bytes are published and received as-is. What is
+recorded, with which type and QoS, comes from the registry (``monitor.INPUTS``, ``monitor.OUTPUTS``).
 """
 
 from __future__ import annotations
@@ -9,42 +10,51 @@ from __future__ import annotations
 import math
 import signal
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Writer
 from rosgraph_msgs.msg import Clock
 
-from ..bags.replay import OUTPUT_TOPICS, TYPESTORE, _open, _prepare_out, latched_qos, open_writer, reliable_qos, sensor_qos
+from ..bags import TYPESTORE, WRITTEN_BY, discard_partial, open_reader, open_writer, prepare_output, rosbags_qos
 from ..errors import BagError
+from ..model.params import NODE_NAME
+from ..monitor import INPUTS, OUTPUTS, QosKind, output_channel
 from .demo import TelemetryPublisher, ensure_local_discovery, spawn_node, stop_node, time_msg
+from .messages import message_class
+from .qos import kind_of_offered, qos_profile
 
-__all__ = ["play", "record", "record_live_demo"]
-
-_MSG_CLASSES = {
-    "std_msgs/msg/Float64": ("std_msgs.msg", "Float64"), "std_msgs/msg/String": ("std_msgs.msg", "String"),
-    "std_msgs/msg/Float64MultiArray": ("std_msgs.msg", "Float64MultiArray"),
-    "nav_msgs/msg/Odometry": ("nav_msgs.msg", "Odometry"), "geometry_msgs/msg/TwistStamped": ("geometry_msgs.msg", "TwistStamped"),
-    "diagnostic_msgs/msg/DiagnosticArray": ("diagnostic_msgs.msg", "DiagnosticArray"),
-    "rosgraph_msgs/msg/Clock": ("rosgraph_msgs.msg", "Clock"),
-}
+__all__ = ["RecordTopic", "record_topics", "DEFAULT_RECORD", "play", "record", "record_live_demo"]
 
 
-def _msg_class(msgtype: str):
-    if msgtype not in _MSG_CLASSES:
-        raise BagError(f"message type {msgtype} is not one hop_monitor can play or record")
-    mod, name = _MSG_CLASSES[msgtype]
-    return getattr(__import__(mod, fromlist=[name]), name)
+@dataclass(frozen=True, slots=True)
+class RecordTopic:
+    """A topic to record: its resolved name, message type and the QoS kind its publisher offers."""
+
+    topic: str
+    msgtype: str
+    qos: QosKind
 
 
-def _rclpy_qos(latched: bool, sensor: bool) -> QoSProfile:
-    if latched:
-        return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    if sensor:
-        return QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+def record_topics(namespace: str = "") -> tuple[RecordTopic, ...]:
+    """Every input and output of a hop_monitor node in ``namespace`` ("" or "truck7"), as it publishes
+    or subscribes them: NS/<input>, NS/hop_monitor/<output>, absolute outputs (/diagnostics) as they are.
+    An input is recorded in its default (first) message form."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return (tuple(RecordTopic(f"{ns}/{ch.topic}", ch.forms[0].msgtype, ch.qos) for ch in INPUTS)
+            + tuple(RecordTopic(ch.resolved(f"{ns}/{NODE_NAME}"), ch.msgtype, ch.qos) for ch in OUTPUTS))
+
+
+DEFAULT_RECORD: tuple[RecordTopic, ...] = record_topics()  # a node in the root namespace
+
+
+def _msg_class(msgtype: str) -> type:
+    try:
+        return message_class(msgtype)
+    except LookupError:
+        raise BagError(f"message type {msgtype} is not one hop_monitor can play or record") from None
 
 
 def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = None, clock: bool = True,
@@ -54,7 +64,7 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
         raise BagError(f"--rate {rate} must be > 0")
     ensure_local_discovery()
     path = Path(path)
-    reader = _open(path)
+    reader = open_reader(path)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("hop_monitor_player", context=ctx)
@@ -63,11 +73,10 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
         if not conns:
             raise BagError(f"{path}: none of the topics {list(topics or [])} are in the bag")
         pubs = {}
-        for c in conns:
+        for c in conns:  # each topic with the QoS its recorded publisher offered
             qos = c.ext.offered_qos_profiles[0] if c.ext.offered_qos_profiles else None
-            latched = qos is not None and qos.durability.name == "TRANSIENT_LOCAL"
-            sensor = qos is not None and qos.reliability.name == "BEST_EFFORT"
-            pubs[c.id] = node.create_publisher(_msg_class(c.msgtype), c.topic, _rclpy_qos(latched, sensor))
+            kind = kind_of_offered(qos and qos.reliability.name, qos and qos.durability.name)
+            pubs[c.id] = node.create_publisher(_msg_class(c.msgtype), c.topic, qos_profile(kind))
         pub_clock = node.create_publisher(Clock, "/clock", 10)
         deadline = time.monotonic() + wait_for_subscribers
         while time.monotonic() < deadline and not any(p.get_subscription_count() for p in pubs.values()):
@@ -111,17 +120,17 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
 
 
 class _Recorder:
-    def __init__(self, node, writer: Writer, topics: dict[str, str]) -> None:
+    """Subscribes to each topic with its kind's QoS and writes what arrives (raw CDR, receipt time)."""
+
+    def __init__(self, node, writer: Writer, topics: Sequence[RecordTopic]) -> None:
         self.count = 0
-        self.counts = dict.fromkeys(topics, 0)  # per topic
+        self.counts = dict.fromkeys((t.topic for t in topics), 0)  # per topic
         self.conns = {}
-        for topic, msgtype in topics.items():
-            latched = topic == "/hop_monitor/verdict"
-            sensor = topic in ("/speed", "/grade", "/payload")
-            qos = latched_qos() if latched else sensor_qos() if sensor else reliable_qos()
-            self.conns[topic] = writer.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[qos])
-            node.create_subscription(_msg_class(msgtype), topic, self._cb(writer, topic, node),
-                                     _rclpy_qos(latched, sensor), raw=True)
+        for t in topics:
+            self.conns[t.topic] = writer.add_connection(t.topic, t.msgtype, typestore=TYPESTORE,
+                                                        offered_qos_profiles=[rosbags_qos(t.qos)])
+            node.create_subscription(_msg_class(t.msgtype), t.topic, self._cb(writer, t.topic, node),
+                                     qos_profile(t.qos), raw=True)
 
     def _cb(self, writer, topic, node):
         conn = self.conns[topic]
@@ -157,25 +166,20 @@ class _StopOnSignals:
             signal.signal(s, h)
 
 
-DEFAULT_RECORD = {"/speed": "std_msgs/msg/Float64", "/grade": "std_msgs/msg/Float64", "/payload": "std_msgs/msg/Float64",
-                  **{t: mt for t, (mt, _) in OUTPUT_TOPICS.items()}}
-
-
-def record(out: str | Path, *, duration_s: float, topics: dict[str, str] | None = None, storage: str = "mcap",
+def record(out: str | Path, *, duration_s: float, topics: Sequence[RecordTopic] | None = None, storage: str = "mcap",
            use_sim_time: bool = False, overwrite: bool = False, compress: bool = False,
            stats: dict | None = None) -> int:
     """Record topics (raw CDR) for ``duration_s`` of wall time into a rosbag2 bag; returns the message count.
 
     SIGINT (Ctrl-C) or SIGTERM ends the recording early, as with ``ros2 bag record``: the bag is closed
-    normally (metadata.yaml, MCAP footer/index) with everything received until then. ``stats``, if given,
-    is filled with messages, per-topic counts, seconds and ``stopped_by`` (the signal's name or None)."""
+    normally (metadata.yaml, MCAP footer/index) with everything received until then. ``topics``: default
+    ``DEFAULT_RECORD`` (``record_topics(namespace)`` for a namespaced node). ``stats``, if given, is filled
+    with messages, per-topic counts, seconds and ``stopped_by`` (the signal's name or None)."""
     from rclpy.signals import SignalHandlerOptions
-
-    from ..bags.replay import WRITTEN_BY
 
     ensure_local_discovery()
     out = Path(out)
-    _prepare_out(out, overwrite)
+    prepare_output(out, overwrite)
     with _StopOnSignals() as stop:
         ctx = rclpy.Context()
         rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)  # ours stop the loop instead
@@ -208,11 +212,9 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
     SIGINT/SIGTERM end it early with the bag closed normally, as ``record``; returns ``record``'s stats."""
     from rclpy.signals import SignalHandlerOptions
 
-    from ..bags.replay import WRITTEN_BY, _discard_partial
-
     ensure_local_discovery()
     out = Path(out)
-    _prepare_out(out, overwrite)
+    prepare_output(out, overwrite)
     with _StopOnSignals() as stop:
         proc = spawn_node(*[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")])
         ctx = rclpy.Context()
@@ -230,8 +232,8 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
                     w.set_custom_data(WRITTEN_BY, f"hop-monitor record --scenario {scenario}")
                     rec = _Recorder(rec_node, w, DEFAULT_RECORD)
                     deadline = time.monotonic() + 30
-                    while (pub.pubs["speed"].get_subscription_count() < 2
-                           or rec_node.count_publishers("/hop_monitor/margin") == 0) and not stop:
+                    while (any(p.get_subscription_count() < 2 for p in pub.pubs.values())  # node + recorder
+                           or rec_node.count_publishers(output_channel("margin").resolved()) == 0) and not stop:
                         if time.monotonic() > deadline or proc.poll() is not None:
                             raise BagError("hop_monitor_node did not come up for recording")
                         pub.advance_to(0.0)
@@ -245,7 +247,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
                     while time.monotonic() < settle:
                         ex.spin_once(timeout_sec=0.02)
             except BagError:  # nothing recorded: no half-made bag left in the way of a retry
-                _discard_partial(out)
+                discard_partial(out)
                 raise
             return rec.stats(t0, stop)
         finally:

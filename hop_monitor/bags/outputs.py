@@ -1,0 +1,173 @@
+"""The offline replay's files (no ROS imports): timeline.csv, summary.json, report.png and the results bag,
+staged in ``out/.replay-partial/`` and renamed in once all are complete.
+
+The results bag holds the inputs exactly as recorded and every output of ``monitor.OUTPUTS`` as the node
+publishes it: the channel's topic (as ``monitor.RESULTS_NODE_NAME``), message type, QoS and Publish rule.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from rosbags.interfaces import Connection
+
+from ..errors import BagError
+from ..monitor import INPUTS, OUTPUTS, RESULTS_NODE_NAME, DiagnosticsThrottle, OutputChannel, OutputContext, Publish
+from ..staging import clear_stage
+from .messages import TYPESTORE, Builder, builder
+from .qos import rosbags_qos
+from .replay import ReplayResult, series, summarize
+from .storage import WRITTEN_BY, discard_partial, not_our_bag, open_writer, remove_bag
+
+__all__ = ["Progress", "TIMELINE_FIELDS", "write_timeline", "write_results_bag", "write_replay_outputs"]
+
+Progress = Callable[[str, int, int], None]  # (stage, done, total)
+
+TIMELINE_FIELDS = ("t_s", "stamp_ns", "verdict", "raw_class", "level", "margin", "robust_margin", "zeta_min",
+                   "frequency_hz", "growth_rate_per_s", "max_safe_speed_mps", "speed_mps", "accel_mps2",
+                   "grade_percent", "payload_t", "message")
+
+
+def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = None) -> None:
+    """timeline.csv: one row per cycle (``TIMELINE_FIELDS``; margins with every digit, readings to 6)."""
+    s = series(res)
+    n = len(res.results)
+    g = lambda x: "nan" if not np.isfinite(x) else f"{x:.6g}"  # noqa: E731
+    tmp = path.with_name(f".{path.name}.partial")  # ``path`` appears only complete
+    try:
+        with tmp.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(TIMELINE_FIELDS)
+            for i, r in enumerate(res.results):
+                w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name,
+                            r.level.name, repr(r.margin), repr(r.robust_margin), repr(r.zeta_min),
+                            repr(r.frequency_hz), repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps),
+                            g(s["speed_mps"][i]), g(s["accel_mps2"][i]), g(s["grade_percent"][i]),
+                            g(s["payload_t"][i]), r.message])
+                if progress and (i % 2000 == 0 or i == n - 1):
+                    progress("timeline.csv", i + 1, n)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+# ---------------------------------------------------------------- results bag
+_UNSET = object()
+
+
+@dataclass(slots=True)
+class _OutputStream:
+    """One output channel being written: its connection, builder and Publish rule state."""
+
+    channel: OutputChannel
+    connection: Connection
+    build: Builder
+    last: Any = _UNSET  # Publish.ON_CHANGE: the last value written
+
+
+def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", compress: bool = False,
+                      progress: Progress | None = None) -> None:
+    """Inputs (as read) and every output channel, cycle by cycle by its Publish rule (the verdict when it
+    changes, diagnostics throttled by ``monitor.DiagnosticsThrottle``), with the node's QoS in the metadata."""
+    ctx = OutputContext(node_name=RESULTS_NODE_NAME, hardware_id=res.truck.id, input_topics=res.info["topics"])
+    period_s = res.settings.diagnostics_period_s
+    throttle = DiagnosticsThrottle()
+    input_qos = {ch.name: rosbags_qos(ch.qos) for ch in INPUTS}
+    with open_writer(path, storage, compress) as w:  # an exception aborts it: no metadata.yaml, never complete-looking
+        w.set_custom_data(WRITTEN_BY, "hop-monitor replay")
+        msgs = res.inputs
+        # the input topics exactly as recorded, each with its input's QoS
+        name_of = {topic: name for name, topic in res.info["topics"].items()}
+        inputs = [w.add_connection(topic, msgtype, typestore=TYPESTORE,
+                                   offered_qos_profiles=[input_qos[name_of[topic]]])
+                  for topic, msgtype in msgs.topics]
+        streams = [_OutputStream(ch, w.add_connection(ch.resolved(), ch.msgtype, typestore=TYPESTORE,
+                                                      offered_qos_profiles=[rosbags_qos(ch.qos)]), builder(ch.msgtype))
+                   for ch in OUTPUTS]
+        k, n_in = 0, len(msgs)
+        n = len(res.results)
+        for i, r in enumerate(res.results):
+            if progress and (i % 2000 == 0 or i == n - 1):
+                progress("results_bag", i + 1, n)
+            t_ns = int(round(r.time_s * 1e9))
+            while k < n_in and msgs.receive_ns[k] <= t_ns:
+                w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
+                k += 1
+            diagnostics_due = None
+            for s in streams:  # in OUTPUTS' order: the order the node publishes them in a cycle
+                publish = s.channel.publish
+                if publish is Publish.THROTTLED:
+                    if diagnostics_due is None:
+                        diagnostics_due = throttle.due(r, period_s)
+                    if not diagnostics_due:
+                        continue
+                    value = s.channel.value(r, ctx)
+                elif publish is Publish.ON_CHANGE:
+                    value = s.channel.value(r, ctx)
+                    if value == s.last:
+                        continue
+                    s.last = value
+                else:
+                    value = s.channel.value(r, ctx)
+                w.write(s.connection, t_ns, s.build(value, t_ns))
+
+
+# ---------------------------------------------------------------- all of them
+def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag: bool = True,
+                         storage: str = "mcap", plot: bool = True, progress: Progress | None = None) -> dict[str, Any]:
+    """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary.
+
+    All are written in ``out_dir/.replay-partial/`` and renamed into ``out_dir`` once all are complete,
+    summary.json last (the "complete" marker): an interrupted or failed run leaves none of them. Outputs of
+    an earlier run in ``out_dir`` are removed first, by name, summary.json first; an existing results_bag/
+    only if it is a bag hop-monitor wrote (anything else there is refused: BagError, nothing touched)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = ("summary.json", "timeline.csv", "report.png")
+    for name in files:
+        if (out / name).is_dir() and not (out / name).is_symlink():
+            raise BagError(f"{out / name}: is a directory, not an output of hop-monitor replay (use another --out)")
+    bag = out / "results_bag"
+    stale_bag = bag.exists() or bag.is_symlink()
+    why = not_our_bag(bag) if stale_bag else None
+    if why and results_bag:
+        raise BagError(f"{bag}: refusing to replace it: {why}")
+    stage = out / ".replay-partial"
+    _clear_partial_dir(stage, files, strict=True)  # left by a killed run
+    for name in files:
+        (out / name).unlink(missing_ok=True)
+    if stale_bag and not why:
+        remove_bag(bag)
+    stage.mkdir()
+    try:
+        summ = summarize(res)
+        write_timeline(res, stage / "timeline.csv", progress)
+        if plot:
+            from ..study.plots import replay_report
+            s = series(res)
+            replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
+                          f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",
+                          stage / "report.png", hysteresis=res.settings.hysteresis)
+        if results_bag:
+            write_results_bag(res, stage / "results_bag", storage, progress=progress)
+        (stage / "summary.json").write_text(json.dumps(summ, indent=2))
+        for name in ("timeline.csv", "report.png", "results_bag", "summary.json"):  # summary.json last
+            if (stage / name).exists():
+                (stage / name).replace(out / name)
+    except KeyboardInterrupt as exc:
+        raise type(exc)(f"no replay outputs written to {out} (incomplete ones discarded)") from None
+    finally:
+        _clear_partial_dir(stage, files, strict=False)
+    return summ
+
+
+def _clear_partial_dir(stage: Path, files: tuple[str, ...], strict: bool) -> None:
+    """Remove ``write_replay_outputs``' staging directory: the named files, their ``.partial`` temporaries and
+    a results_bag/ (finished or not); with ``strict``, anything else in it is refused (BagError)."""
+    clear_stage(stage, files, strict=strict, error=BagError, directories={
+        "results_bag": lambda p: remove_bag(p) if not_our_bag(p) is None else discard_partial(p)})
