@@ -446,8 +446,12 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     clock = [0.0]
     changes: list[tuple[float, str]] = []
 
+    first_clock: list[float] = []
+
     def on_clock(m):
         clock[0] = m.clock.sec + m.clock.nanosec * 1e-9
+        if not first_clock:
+            first_clock.append(clock[0])
 
     args = ["--params-file", str(SHIPPED[name])] if SHIPPED[name] else []
     with live_node(args, "/hop_monitor/verdict", String, lambda m: changes.append((clock[0], m.data)), VERDICT_QOS,
@@ -465,7 +469,10 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
     t_off = np.array([r.time_s for r in res.results])
     v_off = [r.verdict.name for r in res.results]
     t_end = float(t_off[-1])
-    live = [(t, v) for t, v in changes if t > 0]
+    # a verdict that arrived before this listener's first /clock (a loaded machine: the player's /clock
+    # may reach the node first) was in force from the bag's start: time it at the first clock seen
+    live = [(t if t > 0 else (first_clock[0] if first_clock else 0.0), v) for t, v in changes]
+    live = [(t, v) for t, v in live if t > 0]
     assert live, changes
     t_live = np.array([t for t, _ in live])
     idx = np.searchsorted(t_live, t_off, side="right") - 1  # the live verdict in force at each offline tick

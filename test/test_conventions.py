@@ -304,7 +304,7 @@ def test_fast_classifier_agrees_with_eigenvalues_under_every_combination(tmp_pat
     r = cross_check(grid, total, truck=truck)
     assert r["cases"] == total and r["agree"] == total, r
     # the combination is exercised: the grid has stable, warning, unstable and power-limited cases
-    classes = np.concatenate([chunk_result(truck, sc, c, grid.model_options(), keep_classes=True)["classes"]
+    classes = np.concatenate([chunk_result(truck, sc, c, grid.model_options(), keep_classes=True).classes
                               for sc in grid.scenarios.values() for c in sc.chunks()])
     assert set(np.unique(classes)) == {0, 1, 2, 3}, np.bincount(classes)
 

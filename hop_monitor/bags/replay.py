@@ -72,18 +72,6 @@ def _replay(path, truck, params, settings, topics, progress) -> ReplayResult:
     return ReplayResult(results, info, truck, settings, msgs, t0)
 
 
-# names that moved out of this module to other modules of the package, still importable from here while
-# callers move to ``hop_monitor.bags`` (transitional: test_node_trust, ros.play_record)
-_MOVED = ("TYPESTORE", "WRITTEN_BY", "open_writer", "read_inputs", "write_synth", "write_replay_outputs")
-
-
-def __getattr__(name: str):
-    if name in _MOVED:
-        from .. import bags
-        return getattr(bags, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 # ---------------------------------------------------------------- summary
 def series(res: ReplayResult) -> dict[str, np.ndarray]:
     """Per-cycle series (the report's and the timeline's columns): t_s (since the first cycle), margin,

@@ -9,4 +9,8 @@
                      the Hurwitz and sector tests (each once), bisection for zeta_min
 ``uncertainty``      the robust margin's uncertainty set (``UncertaintySet``: levels, kernel multipliers, members)
 ``margins``          the compiled per-cycle safe-speed scan and robust margin
+``point``            one operating point evaluated for ``hop-monitor point`` (``PointReport``)
+
+The model imports nothing else of hop_monitor but ``errors``. Other layers import its public names from
+the modules above (each module's ``__all__``), e.g. ``from hop_monitor.model.stability import evaluate``.
 """

@@ -25,25 +25,19 @@ from ..model.uncertainty import UncertaintySet
 from .batches import (GRADE_INPUT, PAYLOAD_INPUT, SAMPLE_AGE_S, SAMPLE_RATE, SAMPLE_VALUE, SPEED_INPUT, CycleContext,
                       CycleKind, DecisionColumns, Decisions, Evaluation, EvaluationFailure, InputReadings,
                       MonitorCounters, SplitEvaluation, StatusFacts)
-from .channels import INPUT_NAMES, INPUTS as INPUT_CHANNELS, MODE_FIELDS
+from .channels import INPUTS as INPUT_CHANNELS
 from .estimator import (COUNT_FIELDS, SAMPLE_FIELDS, SPEED, InputFilter, feed_and_sample, make_filter,
                         run_filters)
 from .hysteresis import Hysteresis
 from .result import CycleResult
 from .settings import (BACKWARD_JUMP_S, MAX_ACCEL_MPS2, REJECT_WINDOW_S, STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS,
                        MonitorSettings)
-from .status import (DiagnosticsThrottle, InputStatus, Mode, ModeLabeller, diagnostic_statuses, infeasible_text,
-                     label_modes, no_verdict_text, status_name, verdict_text)
-from .units import format_number, grade_to_rad, payload_to_kg, reading_to_si
+from .status import ModeLabeller, infeasible_text, no_verdict_text, verdict_text
 
-__all__ = ["Monitor", "ROBUST_ITERS", "EVAL_CHUNK",
-           # re-exported from the modules that now hold them (``hop_monitor.monitor`` exports them too)
-           "MonitorSettings", "Hysteresis", "Mode", "CycleResult", "InputStatus", "INPUTS", "MODE_FIELDS",
-           "BACKWARD_JUMP_S", "DiagnosticsThrottle", "status_name", "diagnostic_statuses", "label_modes",
-           "grade_to_rad", "payload_to_kg", "reading_to_si", "format_number"]
+__all__ = ["Monitor", "ROBUST_ITERS", "EVAL_CHUNK"]
 
-INPUTS = INPUT_NAMES  # the input names, in the order of the filters (``channels.INPUT_NAMES``)
 
+_REQUIRED = np.array([ch.required for ch in INPUT_CHANNELS])  # per input, in filter order
 _STALE, _STANDSTILL, _EVAL = int(CycleKind.STALE), int(CycleKind.STANDSTILL), int(CycleKind.EVALUATE)
 _CLASSES = tuple(StabilityClass)
 _INVALID, _BELOW_MIN, _POWER = (int(Feasibility.INVALID_INPUT), int(Feasibility.BELOW_MIN_SPEED),
@@ -158,7 +152,7 @@ class Monitor:
     def run_offline(self, which: np.ndarray, stamp_s: np.ndarray, value_si: np.ndarray, receive_s: np.ndarray,
                     tick_s: np.ndarray, tick_end: np.ndarray,
                     progress: Callable[[int, int], None] | None = None) -> list[CycleResult]:
-        """A whole recording: message k (input ``INPUTS[which[k]]``, in receive order) is fed before tick c
+        """A whole recording: message k (input ``channels.INPUT_NAMES[which[k]]``, in receive order) is fed before tick c
         when k < tick_end[c]; a cycle at every tick (nondecreasing, s). Equal, cycle by cycle and bit by
         bit, to ``feed`` and ``step`` called in that order."""
         if tick_s.size and np.any(np.diff(tick_s) < 0):
@@ -205,7 +199,8 @@ class Monitor:
         for a batch of cycles in time order."""
         s = self.settings
         self.cycles += now.size
-        fresh = np.all(have & (smp[..., SAMPLE_AGE_S] <= s.input_timeout_s), axis=1)
+        # a cycle needs a fresh sample of every required input (channels.InputChannel.required)
+        fresh = np.all((have & (smp[..., SAMPLE_AGE_S] <= s.input_timeout_s)) | ~_REQUIRED, axis=1)
         speed = np.where(fresh, smp[:, SPEED_INPUT, SAMPLE_VALUE], math.nan)
         accel = np.where(fresh, smp[:, SPEED_INPUT, SAMPLE_RATE] if s.use_acceleration else 0.0, math.nan)
         clipped = np.abs(accel) > MAX_ACCEL_MPS2

@@ -212,7 +212,7 @@ def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: n
     ``monitor.hysteresis`` default) and -``zeta_sm`` (unstable below: zeta_min < 0). The legend sits
     above the panels, clear of the data and of those lines. Saves to ``path``; returns the Figure."""
     if hysteresis is None:
-        from ..monitor.pipeline import MonitorSettings
+        from ..monitor import MonitorSettings
         hysteresis = MonitorSettings.hysteresis
     fig = Figure(figsize=(13, 10.5), layout="constrained")
     axs = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": [2.4, 1, 1, 1]})

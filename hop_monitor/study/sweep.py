@@ -491,9 +491,6 @@ class ChunkResult:
     n_cases: int
     classes: np.ndarray | None = None  # (n_cases,) int8: every case's class in chunk order (cross-checks only)
 
-    def __getitem__(self, key: str) -> Any:  # transitional: test_conventions reads ``["classes"]``
-        return getattr(self, key)
-
 
 def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], options: ModelOptions,
                  keep_classes: bool = False) -> ChunkResult:
