@@ -197,14 +197,17 @@ def _messages(bag):
         r.close()
 
 
+def _connections(bag: Path) -> dict:
+    """A bag's connections by topic."""
+    with Reader(bag) as r:
+        return {c.topic: c for c in r.connections}
+
+
 def test_results_bag_holds_inputs_and_outputs_with_qos(tmp_path):
     res = replay(BAGS / "synth/steep_loaded_descent")
     write_replay_outputs(res, tmp_path, plot=False)
     bag = tmp_path / "results_bag"
-    r = Reader(bag)
-    r.open()
-    conns = {c.topic: c for c in r.connections}
-    r.close()
+    conns = _connections(bag)
     assert {"/speed", "/grade", "/payload", "/hop_monitor/margin", "/hop_monitor/robust_margin",
             "/hop_monitor/verdict", "/hop_monitor/modes", "/hop_monitor/max_safe_speed", "/diagnostics"} <= set(conns)
     assert conns["/hop_monitor/verdict"].ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
@@ -248,10 +251,7 @@ def test_results_bag_writes_every_output_channel_by_its_publish_rule(tmp_path):
     res = replayed("live/steep_loaded_descent")
     write_replay_outputs(res, tmp_path, plot=False)
     bag = tmp_path / "results_bag"
-    r = Reader(bag)
-    r.open()
-    conns = {c.topic: c for c in r.connections}
-    r.close()
+    conns = _connections(bag)
     assert {ch.publish for ch in OUTPUTS} == set(Publish)
     for ch in OUTPUTS:
         c = conns[ch.resolved()]
