@@ -25,6 +25,7 @@ from .monitor import INPUTS, OUTPUTS
 from .model.point import KMH_PER_MPS, PointReport, point_report
 from .model.stability import ModelOptions
 from .model.truck import load_truck
+from .sim import cli_simulate
 
 _STARTED = time.perf_counter()  # the command's start, for the whole-command time it prints
 
@@ -372,6 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"sim time (/clock) runs X times faster than wall time, > 0 and <= {MAX_SPEEDUP:g} "
                          "(default 10)")
     dm.set_defaults(func=_cmd_demo)
+    cli_simulate.add_parser(sub)
     return p
 
 
@@ -527,7 +529,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(duration_s=args.duration, forever=args.forever, speedup=args.speedup)
 
 
-_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay")  # record, play and demo handle their own signals
+_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay", "simulate")  # record, play and demo handle their own signals
 
 
 class _Terminated(KeyboardInterrupt):

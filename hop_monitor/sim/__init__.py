@@ -1,0 +1,46 @@
+"""The time-domain simulator, ROS-free: the model's 3-DOF equations about an operating point, driven by road
+roughness, and what a frame IMU measures (issue 14; shared/spec/observe.md).
+
+``road``          ISO 8608 road classes, seeded profiles, the input under each axle (rear = front delayed L/V)
+``response``      the linear system from the model's own M, C, K (docs/model.md §3) with the road input
+                  B_k u + B_c u', its exact response (``scipy.signal.lsim``) or, with tyre lift-off, solve_ivp
+``imu``           the IMU's specific force (gravity and grade included), gyro and orientation (REP 103), with
+                  mount transform, noise and bias
+``run``           one simulation from a truck params file to its CSV, JSON summary and PNG
+``cli_simulate``  ``hop-monitor simulate``: ``add_parser(subparsers)`` and ``run(args)``
+
+The simulator imports the model's public names only (``hop_monitor.model.*``) and nothing of the monitor,
+bags, study or ros layers. Other layers import its public names from here (``from hop_monitor.sim import
+simulate``); they load on first use, so ``hop-monitor`` starts without scipy.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_PUBLIC = {
+    "road": ("ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "RoadSpectrum", "RoadProfile",
+             "RoadInput", "time_grid", "displacement_psd_m3", "road_spectrum", "iso8608_profile", "iso8608_road",
+             "zero_road", "step_road"),
+    "response": ("TyreTerms", "TruckModel", "Response", "truck_model", "passive_model", "simulate", "settled_state",
+                 "N_STATES", "STATE_NAMES"),
+    "imu": ("ImuMount", "ImuNoise", "ImuRecord", "imu_measurement", "IMU_COLUMNS"),
+    "run": ("SimulationSetup", "Mode", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
+            "write_summary", "MAX_SAMPLES"),
+}
+_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
+
+__all__ = [name for names in _PUBLIC.values() for name in names]
+
+
+def __getattr__(name: str) -> Any:  # PEP 562: the public names load their module on first use
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
