@@ -23,8 +23,11 @@ under the rear contact patch shortens it as z does). A uniform step u_f = u_r = 
 
 **Lift-off** (optional). A tyre's normal force N0 + k delta + c delta' never pulls: it is clipped at
 zero, and its generalised force g (N - N0) follows. Airborne, the static load's share becomes gravity's
-pull. Only the normal forces are clipped: the slip coupling (G terms) and the drive force's arm stay
-linear, as in the model.
+pull. The axle's load-proportional terms of K and C (moment arms, the slip coupling G: K - K(N0 = 0)) are
+scaled by N / N0, because an axle that carries no load drives nothing and rolls on nothing; without that
+the slip coupling keeps pumping energy in while a tyre is airborne and the "limit cycle" grows to metres
+(docs/model.md §9). Before any tyre lifts the response differs from the linear one only at second order
+in the amplitude.
 
 Linear case: exact first-order-hold discretisation (``scipy.signal.lsim``: the input is linear between
 samples). Lift-off: ``scipy.integrate.solve_ivp`` (RK45) with the clipped forces.
