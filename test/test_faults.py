@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from hop_monitor.monitor import output_channel
 from hop_monitor.ros.qos import qos_profile
@@ -145,6 +145,9 @@ class _Listener:
         self.diag: list = []
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append,
                                       qos_profile(output_channel("diagnostics").qos))
+        self.verdicts: list[str] = []
+        self.node.create_subscription(String, "/hop_monitor/verdict", lambda m: self.verdicts.append(m.data),
+                                      qos_profile(output_channel("verdict").qos))
         self.pubs = {k: self.node.create_publisher(Float64, k, qos_profile_sensor_data) for k in ("speed", "grade", "payload")}
         self.ex = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
@@ -182,11 +185,16 @@ def test_signal_exits_cleanly_with_final_stale(sig):
         lis.spin_until(lambda: (st := lis.main_status()) is not None and st.level == bytes([DiagnosticLevel.WARN]),
                        30, "a running verdict")
         proc.send_signal(sig)
-        rc = proc.wait(timeout=15)
-        lis.spin_until(lambda: "stopped by" in (lis.main_status().message or ""), 5, "final STALE", feed=False)
+        # the inputs keep coming while the node stops (a truck does not stop its sensors): no cycle may
+        # follow the final STALE, or a late subscriber sees the dead node's verdict latched (it did)
+        lis.spin_until(lambda: proc.poll() is not None, 15, "the node to exit")
+        rc = proc.returncode
+        end = time.monotonic() + 0.5
+        lis.spin_until(lambda: time.monotonic() > end, 5, "the last messages", feed=False)
         st = lis.main_status()
         assert rc == 0, proc.stderr.read().decode()
         assert st.level == bytes([DiagnosticLevel.STALE]) and signal.Signals(sig).name in st.message
+        assert lis.verdicts and lis.verdicts[-1] == "STALE", lis.verdicts[-5:]
         assert "Traceback" not in proc.stderr.read().decode()
     finally:
         if proc.poll() is None:

@@ -266,6 +266,8 @@ class HopMonitorNode(Node):
 
     # ------------------------------------------------------------ cycle
     def _tick(self) -> None:
+        if self._final_sent:  # stopped: the final STALE is the last word (a timer due meanwhile publishes nothing)
+            return
         r = self.monitor.step(self.now_s())
         self.last_result = r
         self.publish_result(r)
@@ -301,6 +303,8 @@ class HopMonitorNode(Node):
         if self._final_sent:
             return
         self._final_sent = True
+        self.timer.cancel()  # no cycle after the last word: a late subscriber must see STALE, not a verdict
+        self._clock_watchdog.cancel()
         r, ctx = self.last_result, self._output_context
         for out in self._outputs:
             if out.channel.msgtype != DIAGNOSTIC_ARRAY:
