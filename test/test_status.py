@@ -161,3 +161,11 @@ def test_diagnostics_throttle_period_and_changes():
     assert th.due(at(1.1, DiagnosticLevel.WARN, SC.POTENTIALLY_UNSTABLE), 1.0)  # a change: at once
     assert not th.due(at(1.2, DiagnosticLevel.WARN, SC.POTENTIALLY_UNSTABLE), 1.0)
     assert th.due(at(0.2, DiagnosticLevel.WARN, SC.POTENTIALLY_UNSTABLE), 1.0)  # the clock went back
+
+
+def test_the_nodes_own_stale_wording_lives_here():
+    """What the node says as it stops and when sim time has no /clock: worded here, not in ros/node.py."""
+    from hop_monitor.monitor import no_clock_text, stopped_message
+
+    assert stopped_message("(node stopped by SIGINT)") == "STALE: monitor stopped (node stopped by SIGINT)"
+    assert no_clock_text(12.4) == "no /clock received for 12 s (use_sim_time is true)"

@@ -97,10 +97,10 @@ class TruckDescription:
         """Build from validated dotted params (``truck.*``) and check cross-field rules."""
         values = {spec.name.split(".", 1)[1]: params[spec.name] for spec in TRUCK_PARAMS}
         truck = cls(**values)
-        truck._check_consistency(source)
+        truck.check_consistency(source)
         return truck
 
-    def _check_consistency(self, source: str) -> None:
+    def check_consistency(self, source: str) -> None:
         where = f"{source}: " if source else ""
         if self.mass_full_kg < self.mass_empty_kg:
             raise ConfigError(f"{where}truck.mass_full_kg = {self.mass_full_kg:g} is out of range: "

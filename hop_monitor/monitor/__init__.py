@@ -26,15 +26,15 @@ from .result import CycleResult
 from .settings import (BACKWARD_JUMP_S, MAX_ACCEL_MPS2, REJECT_WINDOW_S, STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS,
                        MonitorSettings)
 from .status import (DiagnosticsThrottle, InputStatus, Mode, ModeLabeller, StatusText, diagnostic_statuses,
-                     infeasible_text, input_statuses, label_modes, no_verdict_text, status_name, verdict_message,
-                     verdict_text)
+                     infeasible_text, input_statuses, label_modes, no_clock_text, no_verdict_text, status_name,
+                     stopped_message, verdict_message, verdict_text)
 from .units import format_number, grade_to_rad, payload_to_kg, reading_to_si
 
 __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "RESULTS_NODE_NAME", "InputChannel",
            "MessageForm", "ModesValue", "OutputChannel", "OutputContext", "Publish", "QosKind", "QosPolicy",
            "input_channel", "output_channel", "BACKENDS", "FilterConfig", "make_filter", "BACKWARD_JUMP_S",
            "CycleResult", "DiagnosticsThrottle", "Hysteresis", "InputStatus", "Mode", "Monitor", "MonitorSettings",
-           "diagnostic_statuses", "status_name", "format_number", "grade_to_rad", "payload_to_kg", "reading_to_si",
+           "diagnostic_statuses", "status_name", "stopped_message", "no_clock_text", "format_number", "grade_to_rad", "payload_to_kg", "reading_to_si",
            # settings and limits
            "MAX_ACCEL_MPS2", "REJECT_WINDOW_S", "STANDSTILL_ENTER_MPS", "STANDSTILL_EXIT_MPS",
            # the wording, usable on its own

@@ -11,8 +11,11 @@ demo and the CLI -- loops over ``INPUTS`` and ``OUTPUTS`` instead of naming topi
 - ``QOS_POLICIES`` maps a ``QosKind`` to its policies; ``ros.qos`` turns them into rclpy profiles and
   ``bags`` into the rosbags ``Qos`` that rosbag2 metadata stores: one table, two translations.
 
-Adding an input: one ``InputChannel`` here (and its ``input.*`` parameters in ``model.params`` if it
-has a unit or a type choice); adding an output of a message type already used: one ``OutputChannel``.
+Adding an output of a message type already used: one ``OutputChannel`` here (test_channels.py proves
+it); of a new type, also its builder in ``ros/messages.py`` and ``bags/messages.py``. Adding an input: one
+``InputChannel`` here, its ``input.*`` parameters in ``model.params`` if it has a unit or a type choice,
+its role in the operating point (``pipeline``, index in ``batches``) and its synthetic series
+(``bags/scenarios``); the node, replay, record, play, demo and CLI follow from here.
 """
 
 from __future__ import annotations
@@ -205,7 +208,7 @@ OUTPUTS: tuple[OutputChannel, ...] = (
                   lambda r, ctx: r.robust_margin, "worst margin over the uncertainty set"),
     OutputChannel("max_safe_speed", "~/max_safe_speed", "std_msgs/msg/Float64", QosKind.RELIABLE,
                   Publish.EVERY_CYCLE, lambda r, ctx: r.max_safe_speed_mps,
-                  "highest scanned speed (m/s) below which the margin stays >= 0; NaN if none"),
+                  "highest scanned speed (m/s) up to which every scanned speed has margin > 0; NaN if none"),
     OutputChannel("verdict", "~/verdict", "std_msgs/msg/String", QosKind.LATCHED, Publish.ON_CHANGE,
                   lambda r, ctx: r.verdict.name, "STABLE, POTENTIALLY_UNSTABLE, UNSTABLE, INFEASIBLE or STALE"),
     OutputChannel("modes", "~/modes", "std_msgs/msg/Float64MultiArray", QosKind.RELIABLE, Publish.EVERY_CYCLE,

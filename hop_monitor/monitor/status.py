@@ -33,7 +33,8 @@ if TYPE_CHECKING:
 
 __all__ = ["Mode", "InputStatus", "StatusText", "StatusFacts", "label_modes", "ModeLabeller", "input_statuses",
            "common_values", "point_values", "operating_point_values", "verdict_message", "no_verdict_text",
-           "infeasible_text", "verdict_text", "status_name", "diagnostic_statuses", "DiagnosticsThrottle"]
+           "infeasible_text", "verdict_text", "status_name", "diagnostic_statuses", "DiagnosticsThrottle",
+           "stopped_message", "no_clock_text"]
 
 _fmt = format_number
 _SCAN_START_KMH = SCAN_START_SPEED_MPS * 3.6  # "from 8 km/h" in the messages
@@ -308,6 +309,18 @@ class DiagnosticsThrottle:
             self._last = (r.time_s, int(r.level), r.verdict.name)
             return True
         return False
+
+
+def stopped_message(how: str) -> str:
+    """The message of every status the node publishes last, as it stops: ``how`` says why ("(node stopped
+    by SIGINT)")."""
+    return f"STALE: monitor stopped {how}"
+
+
+def no_clock_text(seconds_without_clock: float) -> str:
+    """Why a node on sim time has no verdict: no /clock for this many wall seconds (the message is
+    "STALE: " + this; the node logs it too)."""
+    return f"no /clock received for {seconds_without_clock:.0f} s (use_sim_time is true)"
 
 
 def status_name(node_name: str, what: str) -> str:

@@ -32,7 +32,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..errors import ConfigError
 from ..monitor import (BACKWARD_JUMP_S, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel, Monitor,
-                       MonitorSettings, OutputChannel, OutputContext, Publish, status_name)
+                       MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text, status_name,
+                       stopped_message)
 from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
 from ..model.stability import DiagnosticLevel
@@ -314,7 +315,7 @@ class HopMonitorNode(Node):
             else:  # stopped before the first cycle
                 statuses = [(status_name(self.fqn, "power hop"), {})] + [
                     (status_name(self.fqn, f"input {topic}"), {}) for topic in self._input_topics.values()]
-            out.publisher.publish(out.build([(name, DiagnosticLevel.STALE, f"STALE: monitor stopped {how}",
+            out.publisher.publish(out.build([(name, DiagnosticLevel.STALE, stopped_message(how),
                                               self.truck.id, cleared_values(values)) for name, values in statuses],
                                             self._stamp))
         self._publish_stale_values(again=True)
@@ -379,7 +380,7 @@ class HopMonitorNode(Node):
         quiet = now - self._clock_seen
         if quiet < CLOCK_TIMEOUT_S:
             return
-        text = f"no /clock received for {quiet:.0f} s (use_sim_time is true)"
+        text = no_clock_text(quiet)
         if self._clock_missing_since is None:
             self.get_logger().warning(f"{text}: no verdict cycles run until /clock arrives; verdict STALE")
             self._clock_missing_since = -math.inf

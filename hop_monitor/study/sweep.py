@@ -161,7 +161,7 @@ def _truck_with(truck: TruckDescription, overrides: Mapping[str, Any], source: s
     if not overrides:
         return truck
     out = replace(truck, **overrides)
-    out._check_consistency(f"{source} (truck: block over truck {truck.id})")
+    out.check_consistency(f"{source} (truck: block over truck {truck.id})")
     return out
 
 
