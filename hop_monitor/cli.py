@@ -529,7 +529,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(duration_s=args.duration, forever=args.forever, speedup=args.speedup)
 
 
-_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay", "simulate")  # record, play and demo handle their own signals
+_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay", "simulate", "play")  # play: also its own, once playing; record and demo: their own
 
 
 class _Terminated(KeyboardInterrupt):

@@ -326,6 +326,29 @@ def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path, sig, co
     assert "no replay outputs" in _interrupted_line(err.join())
 
 
+@pytest.mark.ros
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_play_says_so_and_exits_130_or_143(sig, code):
+    """`play` stopped by Ctrl-C or SIGTERM, as the README says of every offline command: one line, 130 or
+    143 (it used to stop silently with 0 on Ctrl-C, and with no line on SIGTERM)."""
+    proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(BAGS / "synth/haul_cycle"),
+                             "--rate", "1", "--no-clock"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=dict(os.environ), start_new_session=True)
+    err = _Stderr(proc)
+    try:
+        first = proc.stdout.readline()  # "playing ..." once it has waited for subscribers (none here)
+        assert b"playing" in first, (first, err.join()[-2000:])
+        time.sleep(0.5)
+        os.killpg(proc.pid, sig)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err.join()[-2000:]
+    assert "hop-monitor play: interrupted" in _interrupted_line(err.join())
+
+
 def test_failing_replay_leaves_no_complete_looking_outputs(tmp_path):
     """A real failure while writing outputs (report.png cannot be written: a directory holds its name)
     used to leave summary.json and timeline.csv, which look like a finished replay."""

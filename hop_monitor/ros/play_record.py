@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import signal
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,15 +79,16 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
             kind = kind_of_offered(qos and qos.reliability.name, qos and qos.durability.name)
             pubs[c.id] = node.create_publisher(_msg_class(c.msgtype), c.topic, qos_profile(kind))
         pub_clock = node.create_publisher(Clock, "/clock", 10)
-        deadline = time.monotonic() + wait_for_subscribers
-        while time.monotonic() < deadline and not any(p.get_subscription_count() for p in pubs.values()):
-            time.sleep(0.05)
-        if not quiet:
-            print(f"playing {path} ({reader.message_count} messages, {reader.duration * 1e-9:.1f} s) at {rate:g}x"
-                  + (" with /clock" if clock else ""), flush=True)
-        stop: list[int] = []
-        old = signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+        stop: list[int] = []  # the signal that stops the playback (Ctrl-C, SIGTERM), from here on
+        old = {s: signal.signal(s, lambda signum, _frame: stop.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
+        sent = 0
         try:
+            deadline = time.monotonic() + wait_for_subscribers
+            while time.monotonic() < deadline and not stop and not any(p.get_subscription_count() for p in pubs.values()):
+                time.sleep(0.05)
+            if not quiet:
+                print(f"playing {path} ({reader.message_count} messages, {reader.duration * 1e-9:.1f} s) at {rate:g}x"
+                      + (" with /clock" if clock else ""), flush=True)
             while True:
                 wall0 = time.monotonic()
                 bag0 = None
@@ -108,10 +110,15 @@ def play(path: str | Path, *, rate: float = 1.0, topics: Sequence[str] | None = 
                         pub_clock.publish(Clock(clock=time_msg(t_ns * 1e-9)))
                         last_clock = time.monotonic()
                     pubs[c.id].publish(bytes(raw))  # already CDR: published as-is
+                    sent += 1
                 if stop or not loop:
                     break
         finally:
-            signal.signal(signal.SIGINT, old)
+            for s, handler in old.items():
+                signal.signal(s, handler)
+        if stop:  # as the other commands: one line, 130 (SIGINT) or 143 (SIGTERM)
+            sys.stderr.write(f"hop-monitor play: interrupted: stopped after {sent} messages\n")
+            return 128 + stop[0]
         return 0
     finally:
         reader.close()
