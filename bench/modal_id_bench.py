@@ -1,0 +1,206 @@
+"""Benchmark: the observed-modes estimator (hop_monitor.observe) against the model's truth, in four tables.
+
+  (1) damping ratio bias and spread of ``identify_modes`` for bounce zeta 0.02-0.2 (the loaded truck's passive
+      modes, tyre damping scaled; 60 s windows at 100 Hz, class D road at 30 km/h, IMU noise), over --seeds seeds;
+      with --gaussian-road the road's sinusoids also get Rayleigh amplitudes (a Gaussian road: the simulator's
+      fixed-amplitude sum varies less from seed to seed)
+  (2) the envelope detector's delay against the growth rate sigma of unstable operating points (lift-off on,
+      1 mm kick at t = 0 = onset; smooth road and classes A, B): the deadline is 3 / sigma (three e-folds)
+  (3) false detections of the envelope detector on a stable, lightly damped truck (bounce zeta 0.02) over
+      --hours simulated hours, 10-minute runs cycling through classes C, D, E, every 1 s on the last 60 s,
+      both channels at both modal frequencies
+  (4) update time per window (identify_modes on 60 s at 100 Hz; envelope_growth on one channel)
+
+    ./dev.sh bench modal_id_bench [--seeds 50] [--hours 10] [--skip zeta,delay,false,time] [--gaussian-road]
+                                  [--seed-base 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+
+import numpy as np
+
+from hop_monitor.model.operating_point import grade_percent_to_rad, operating_point
+from hop_monitor.model.truck import load_truck
+from hop_monitor.observe import (BOUNCE, DEFAULT_IMU_NOISE, PITCH, envelope_growth, identify_modes, imu_window,
+                                 model_modes, passive_truck_at_zeta)
+from hop_monitor.sim.imu import imu_measurement
+from hop_monitor.sim.response import simulate, truck_model
+from hop_monitor.sim.road import RoadInput, iso8608_road, road_spectrum, zero_road
+
+RATE_HZ = 100.0
+WINDOW_S = 60.0
+SPEED_MPS = 30 / 3.6
+ZETAS = (0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2)
+UNSTABLE = {"truck.tyre_stiffness_front_n_per_m": 6.0e6, "truck.tyre_stiffness_rear_n_per_m": 4.75e6,
+            "truck.iyy_full_kg_m2": 3.5e6, "truck.h_full_m": 5.0615}  # test_simulate.py's truck, damping varied
+UNSTABLE_POINTS = ((5000.0, 40.0), (5000.0, 56.0), (5000.0, 70.0), (0.0, 56.0), (0.0, 70.0))  # (c N s/m, km/h)
+
+
+def gaussian_road(road_class: str, wheelbase_m: float, duration_s: float, seed: int) -> RoadInput:
+    """The simulator's ISO 8608 synthesis with Rayleigh amplitudes (E r^2 = 1): a Gaussian road of the same PSD."""
+    t = np.arange(int(round(duration_s * RATE_HZ)) + 1) / RATE_HZ
+    step = SPEED_MPS / RATE_HZ
+    spec, _ = road_spectrum(road_class, SPEED_MPS * t[-1] + wheelbase_m + step, step, seed)
+    rayleigh = np.sqrt(-np.log(np.random.default_rng(seed + 7919).uniform(size=spec.amplitude_m.size)))
+    spec = dataclasses.replace(spec, amplitude_m=spec.amplitude_m * rayleigh)
+    n = t.size
+    return RoadInput(t_s=t, front_m=spec.on_grid(n, step), rear_m=spec.on_grid(n, step, shift_m=wheelbase_m),
+                     front_rate_mps=SPEED_MPS * spec.on_grid(n, step, derivative=True),
+                     rear_rate_mps=SPEED_MPS * spec.on_grid(n, step, shift_m=wheelbase_m, derivative=True),
+                     rear_delay_s=wheelbase_m / SPEED_MPS, description=f"Gaussian ISO 8608 class {road_class}")
+
+
+def zeta_table(seeds: int, gaussian: bool) -> None:
+    print(f"\n(1) identify_modes, {seeds} seeds per row, 60 s at 100 Hz, class D at 30 km/h, IMU noise "
+          f"{DEFAULT_IMU_NOISE.accel_std_mps2[2]:g} m/s^2 / {DEFAULT_IMU_NOISE.gyro_std_rad_s[1]:g} rad/s"
+          + (", Gaussian road" if gaussian else ", the simulator's road"))
+    print("  zeta_b | mode    truth f  truth z | found | f err mean  |max|  f sd(obs)  f sd(rep) | z bias   "
+          "z sd(obs) z sd(rep) rep/obs")
+    for zeta in ZETAS:
+        model = passive_truck_at_zeta(zeta)
+        truth = model_modes(model)
+        rows = {BOUNCE: [], PITCH: []}
+        for seed in range(seeds):
+            road = gaussian_road("D", model.wheelbase_m, WINDOW_S, seed) if gaussian else None
+            est = identify_modes(imu_window(model, WINDOW_S, RATE_HZ, seed=seed, road=road), RATE_HZ)
+            for label in rows:
+                m = est.mode(label)
+                if m is not None:
+                    rows[label].append((m.frequency_hz, m.frequency_std_hz, m.zeta, m.zeta_std))
+        for label, r in rows.items():
+            tr = truth[label]
+            if len(r) < 2:
+                print(f"  {zeta:6.3f} | {label:6s} {tr.frequency_hz:8.4f} {tr.zeta:8.4f} | {len(r):3d}/{seeds} | -")
+                continue
+            f, fs, z, zs = np.array(r).T
+            err = f / tr.frequency_hz - 1
+            z_obs = np.std(z, ddof=1)
+            print(f"  {zeta:6.3f} | {label:6s} {tr.frequency_hz:8.4f} {tr.zeta:8.4f} | {len(r):3d}/{seeds} | "
+                  f"{np.mean(err):+9.4f} {np.max(np.abs(err)):7.4f} {np.std(f, ddof=1):9.4f} {np.nanmedian(fs):10.4f} | "
+                  f"{np.mean(z) - tr.zeta:+8.4f} {z_obs:9.4f} {np.nanmedian(zs):9.4f} {np.nanmedian(zs) / z_obs:6.2f}")
+
+
+def _unstable(damping: float, speed_kmh: float):
+    overrides = dict(UNSTABLE, **{"truck.tyre_damping_front_n_s_per_m": damping,
+                                  "truck.tyre_damping_rear_n_s_per_m": damping})
+    vp = load_truck(None, overrides)[0].at_payload(227e3)
+    return truck_model(vp, operating_point(vp, speed_kmh / 3.6, grade_percent_to_rad(-16.0)), blocking_flags=0xF7)
+
+
+def delay_table() -> None:
+    print("\n(2) envelope detector on unstable runs (lift-off on, 1 mm kick at onset t = 0, -16 % grade, 227 t), "
+          "streamed every 0.5 s over the last <= 60 s, both channels at the hop frequency")
+    print("  c N s/m  km/h road | sigma 1/s  f Hz  | deadline 3/sigma s | detected s  e-folds | growth read | "
+          "first lift-off s")
+    for damping, speed in UNSTABLE_POINTS:
+        model = _unstable(damping, speed)
+        w, V = np.linalg.eig(model.state_matrix)
+        i = int(np.argmax(np.where(w.imag > 0, w.real, -np.inf)))
+        sigma, f_hz = float(w[i].real), float(w[i].imag / (2 * np.pi))
+        y0 = 1e-3 * np.real(V[:, i] / V[np.argmax(np.abs(V[:2, i])), i])
+        for road_class in (None, "A", "B"):
+            duration = min(3.0 / sigma + 20.0, 90.0)
+            road = (zero_road(duration, RATE_HZ) if road_class is None
+                    else iso8608_road(road_class, model.speed_mps, model.wheelbase_m, duration, RATE_HZ, seed=1))
+            r = simulate(model, road, y0, lift_off=True, rtol=1e-6)
+            imu = imu_measurement(r, noise=DEFAULT_IMU_NOISE, rng=1)
+            lifted = np.flatnonzero((r.tyre_force_front_n <= 0) | (r.tyre_force_rear_n <= 0))
+            t_lift = f"{r.t_s[lifted[0]]:.1f}" if lifted.size else "none"
+            found = None
+            for k in range(50, r.t_s.size + 1, 50):
+                for x in (imu.accel_z_mps2, -imu.gyro_y_rad_s):
+                    g = envelope_growth(x[max(0, k - int(WINDOW_S * RATE_HZ)):k], RATE_HZ, f_hz)
+                    if g.is_hop:
+                        found = (k / RATE_HZ, g.growth_rate_per_s)
+                        break
+                if found:
+                    break
+            det = f"{found[0]:8.1f}  {sigma * found[0]:7.2f}  | {found[1]:9.3f}" if found else "   never          |         -"
+            print(f"  {damping:7.0f} {speed:5.0f} {road_class or '-':>4s} | {sigma:9.3f} {f_hz:6.3f} | {3 / sigma:12.1f}"
+                  f"       | {det}   | {t_lift}")
+
+
+def false_table(hours: float, seed_base: int) -> None:
+    model = passive_truck_at_zeta(0.02)
+    modes = model_modes(model)
+    chunk_s = 600.0
+    n_chunks = max(1, int(math.ceil(hours * 3600 / chunk_s)))
+    win, step = int(WINDOW_S * RATE_HZ), int(RATE_HZ)
+    windows = fired = events = 0
+    firings: list[str] = []
+    worst = -math.inf
+    t0 = time.perf_counter()
+    for c in range(n_chunks):
+        road_class = "CDE"[c % 3]
+        y = imu_window(model, chunk_s, RATE_HZ, road_class=road_class, seed=seed_base + c)
+        state = {}
+        for k in range(win, y.shape[0] + 1, step):
+            for mi, mode in enumerate(modes.values()):
+                for ch, x in enumerate(y[k - win:k].T):
+                    g = envelope_growth(x, RATE_HZ, mode.frequency_hz)
+                    windows += 1
+                    fired += g.is_hop
+                    if g.is_hop and not state.get((mi, ch), False):
+                        events += 1
+                        hit = next(f for f in g.fits if f.fires)
+                        firings.append(f"run {c} class {road_class} t {k / RATE_HZ:.0f} s, {mode.label} "
+                                       f"{mode.frequency_hz:.3f} Hz, channel {('f_z', 'pitch rate')[ch]}: "
+                                       f"{hit.cycles:g} cycles, {hit.growth_rate_per_s:.3f} 1/s, "
+                                       f"{hit.log_growth:.2f} neper, R^2 {hit.r2:.4f}")
+                    state[(mi, ch)] = g.is_hop
+                    worst = max(worst, g.growth_rate_per_s)
+    print(f"\n(3) false detections on a stable truck (bounce zeta 0.02, pitch {modes[PITCH].zeta:.3f}), classes C/D/E, "
+          f"{n_chunks * chunk_s / 3600:.1f} simulated hours ({n_chunks} runs of {chunk_s / 60:.0f} min, first 60 s of "
+          f"each skipped), {windows} detector calls: {fired} firing windows, {events} detection events; largest growth "
+          f"read {worst:.3f} 1/s ({time.perf_counter() - t0:.0f} s wall)")
+    for line in firings:
+        print("    " + line)
+
+
+def time_table() -> None:
+    y = imu_window(passive_truck_at_zeta(0.05), WINDOW_S, RATE_HZ, seed=3)
+    identify_modes(y, RATE_HZ)
+    ts = []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        identify_modes(y, RATE_HZ)
+        ts.append(time.perf_counter() - t0)
+    te = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        envelope_growth(y[:, 0], RATE_HZ, 1.18)
+        te.append(time.perf_counter() - t0)
+    print(f"\n(4) update time per 60 s window at 100 Hz: identify_modes median {np.median(ts) * 1e3:.1f} ms, p95 "
+          f"{np.percentile(ts, 95) * 1e3:.1f} ms; envelope_growth (one channel) median {np.median(te) * 1e3:.2f} ms, "
+          f"p95 {np.percentile(te, 95) * 1e3:.2f} ms")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--hours", type=float, default=10.0)
+    ap.add_argument("--skip", default="", help="comma-separated: zeta, delay, false, time")
+    ap.add_argument("--gaussian-road", action="store_true")
+    ap.add_argument("--seed-base", type=int, default=1000, help="road seeds of the false-detection runs (the "
+                    "thresholds were set on seeds 100-159)")
+    args = ap.parse_args(argv)
+    skip = set(filter(None, args.skip.split(",")))
+    if "time" not in skip:
+        time_table()
+    if "zeta" not in skip:
+        zeta_table(args.seeds, args.gaussian_road)
+    if "delay" not in skip:
+        delay_table()
+    if "false" not in skip:
+        false_table(args.hours, args.seed_base)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
