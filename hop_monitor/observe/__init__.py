@@ -20,8 +20,7 @@ from here (``from hop_monitor.observe import identify_modes``), which load on fi
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ..lazy import lazy_exports
 
 _PUBLIC = {
     "modes": ("BOUNCE", "PITCH", "OTHER", "MODE_LABELS", "Stabilisation", "ObservedMode", "ModalEstimate",
@@ -31,18 +30,4 @@ _PUBLIC = {
     "truth": ("ModelMode", "model_modes", "passive_truck_at_zeta", "imu_window", "DEFAULT_IMU_NOISE",
               "REFERENCE_PAYLOAD_KG"),
 }
-_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
-
-__all__ = [name for names in _PUBLIC.values() for name in names]
-
-
-def __getattr__(name: str) -> Any:  # PEP 562: the public names load their module on first use
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_exports(__name__, globals(), _PUBLIC)

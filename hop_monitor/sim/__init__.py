@@ -16,8 +16,7 @@ simulate``); they load on first use, so ``hop-monitor`` starts without scipy.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ..lazy import lazy_exports
 
 _PUBLIC = {
     "road": ("ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "RoadSpectrum", "RoadProfile",
@@ -29,18 +28,4 @@ _PUBLIC = {
     "run": ("SimulationSetup", "Mode", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
             "write_summary", "MAX_SAMPLES"),
 }
-_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
-
-__all__ = [name for names in _PUBLIC.values() for name in names]
-
-
-def __getattr__(name: str) -> Any:  # PEP 562: the public names load their module on first use
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__, __all__ = lazy_exports(__name__, globals(), _PUBLIC)
