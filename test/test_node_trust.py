@@ -409,6 +409,17 @@ def _run_node_cli(*args: str, timeout: float = 60.0) -> tuple[int | None, str, l
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("arg,said", [("monitor.zeta_sm:=9", "monitor.zeta_sm = 9.0 is out of range: allowed [0, 0.5]"),
+                                      ("monitor.enter_cycles:=0", "monitor.enter_cycles = 0 is out of range")])
+def test_an_out_of_range_parameter_is_refused_in_the_schemas_words(arg, said):
+    """`-p` beyond a parameter's range: one line as every other tool says it (it was rclpy's own text)."""
+    rc, _, lines = _run_node_cli("--ros-args", "-p", arg)
+    err = [ln for ln in lines if ln.strip()]
+    assert rc == 2 and len(err) == 1, (rc, lines)
+    assert err[0].startswith("hop_monitor_node: error: parameters: ") and said in err[0], err
+
+
+@pytest.mark.ros
 @pytest.mark.parametrize("args,named,hint", [
     (["--params-file", "config/worn_tyres_truck.yaml"], "--params-file", "--ros-args --params-file FILE"),
     (["-p", "monitor.zeta_sm:=0.2"], "-p", "--ros-args -p NAME:=VALUE"),

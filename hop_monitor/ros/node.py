@@ -160,7 +160,10 @@ class HopMonitorNode(Node):
         for spec in ALL_PARAMS:
             try:
                 self.declare_parameter(spec.name, defaults[spec.name], _descriptor(spec))
-            except ParameterException as exc:  # out of range or wrong type at start-up
+            except ParameterException as exc:  # out of range or wrong type at start-up: said as the schema says it
+                given = self._parameter_overrides.get(spec.name)
+                if given is not None:
+                    validate_value(spec.name, given.value, source="parameters")
                 raise ConfigError(f"parameter {spec.name}: {exc}") from None
         # rclpy ignores overrides of undeclared names: refuse them, a typo must not pass silently (rclpy's
         # own parameters, and other nodes' in a section for every node ('/**:'), are not typos)
