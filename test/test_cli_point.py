@@ -57,6 +57,8 @@ def test_infeasible_point_says_why(capsys):
     (["--speed-kmh", "30", "--grade-percent", "1", "--payload-t", "900"], "payload 900 t is out of range"),
     (["--speed-kmh", "30", "--grade-percent", "1", "--payload-t", "0", "--set", "tyres_rear=0"],
      "truck.tyres_rear = 0 is out of range"),
+    (["--speed-kmh", "30", "--grade-percent", "1", "--payload-t", "0", "--set", "truck.mass_full_kg=1000"],
+     "with override(s) truck.mass_full_kg: truck.mass_full_kg = 1000 is out of range"),  # the --set, not the file
     (["--speed-kmh", "30", "--grade-percent", "1", "--payload-t", "0", "--config", "/nonexistent.yaml"],
      "cannot read params file"),
 ])

@@ -151,7 +151,8 @@ def load_truck(path: str | Path | None = None,
     """Load and validate a params file; return the truck and all validated params."""
     path = Path(path) if path is not None else default_config_path()
     params = load_params_file(path, overrides)
-    return TruckDescription.from_params(params, source=str(path)), params
+    source = str(path) + (f" with override(s) {', '.join(overrides)}" if overrides else "")
+    return TruckDescription.from_params(params, source=source), params
 
 
 def default_truck() -> TruckDescription:
