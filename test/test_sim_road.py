@@ -14,7 +14,7 @@ from hop_monitor.sim.road import (ROAD_CLASSES, displacement_psd_m3, iso8608_pro
 
 
 def test_class_levels_are_iso8608_geometric_means():
-    # observe.md: G_d(n0) in 1e-6 m^3: A 16, B 64, ... H 262144
+    # docs/model.md §9: G_d(n0) in 1e-6 m^3: A 16, B 64, ... H 262144
     assert_allclose([ROAD_CLASSES[c] * 1e6 for c in "ABCDEFGH"], [16, 64, 256, 1024, 4096, 16384, 65536, 262144])
     assert displacement_psd_m3(0.1, "c") == pytest.approx(256e-6)
     assert displacement_psd_m3(0.2, "C") == pytest.approx(64e-6)  # (n / n0)^-2

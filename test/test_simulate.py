@@ -110,7 +110,7 @@ def test_free_decay_recovers_each_mode(which):
 
 
 def test_uniform_step_settles_body_at_minus_U():
-    """observe.md's invariant: a uniform step U under the truck settles it at z = -U, theta = 0 (the body rises
+    """docs/model.md §9's invariant: a uniform step U under the truck settles it at z = -U, theta = 0 (the body rises
     by U): exactly in the steady state, and in the simulated response."""
     U = 0.05
     for m in (passive_model(_model()[0]), _model(speed_kmh=30.0, grade_percent=0.0)[2]):

@@ -1,4 +1,4 @@
-"""Observed modes, ROS-free (issue 14; shared/spec/observe.md "Output-only modal identification"): from a window
+"""Observed modes, ROS-free (docs/model.md §10): from a window
 of IMU data (vertical specific force and pitch rate at >= 100 Hz), what the truck's bounce and pitch modes are
 doing, without a model of it.
 

@@ -1,4 +1,4 @@
-"""The growing-envelope hop detector (shared/spec/observe.md: "detecting a growing oscillation does not need a
+"""The growing-envelope hop detector (docs/model.md §10: "detecting a growing oscillation does not need a
 fitted model"): the hop rule's "an envelope growing at a modal frequency over a few cycles".
 
 Steps, for one channel of a window (vertical specific force or pitch rate) and a modal frequency f0 (the model's

@@ -1,6 +1,6 @@
 """Typed results of the output-only modal identification, and the bounce/pitch label of an observed mode.
 
-An observed mode is what ``ssi.identify_modes`` finds in a window of IMU data (shared/spec/observe.md
+An observed mode is what ``ssi.identify_modes`` finds in a window of IMU data (docs/model.md §10
 "Output-only modal identification"): its frequency (docs/model.md eq. 4.2: f = |omega| / 2 pi of the pole
 s = sigma + j omega), damping ratio (eq. 4.1: zeta = -sigma / |s|), their 1-sigma uncertainties, the shape
 (the pole's output vector C psi per channel, in the channels' own units) and the stabilisation evidence.

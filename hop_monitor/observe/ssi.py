@@ -1,5 +1,5 @@
 """Covariance-driven stochastic subspace identification (SSI-COV) of one window of IMU data, with a
-stabilisation check across model orders (shared/spec/observe.md "Output-only modal identification").
+stabilisation check across model orders (docs/model.md §10).
 
 Steps, for a window y (N samples x l channels: vertical specific force, pitch rate):
 
@@ -49,7 +49,7 @@ REFERENCE_WHEELBASE_M = 5.9  # a + b of the reference truck (config/): the pitch
 class ModalIdOptions:
     """Settings of ``identify_modes`` (module docstring). Defaults suit the haul truck's modes at 0.5-3 Hz."""
 
-    band_hz: tuple[float, float] = (0.5, 3.0)  # where the physical modes are looked for (observe.md)
+    band_hz: tuple[float, float] = (0.5, 3.0)  # where the physical modes are looked for (docs/model.md §10)
     analysis_rate_hz: float = 12.0  # decimate to about this rate (never below 2.5 x the band's top)
     max_lag_s: float = 3.0  # 2p dt: the longest correlation lag used
     max_order: int = 30  # largest model order n (even; capped at (p - 1) l)

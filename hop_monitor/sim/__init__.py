@@ -1,5 +1,5 @@
 """The time-domain simulator, ROS-free: the model's 3-DOF equations about an operating point, driven by road
-roughness, and what a frame IMU measures (issue 14; shared/spec/observe.md).
+roughness, and what a frame IMU measures (docs/model.md §9).
 
 ``road``          ISO 8608 road classes, seeded profiles, the input under each axle (rear = front delayed L/V)
 ``response``      the linear system from the model's own M, C, K (docs/model.md §3) with the road input

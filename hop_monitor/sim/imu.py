@@ -1,4 +1,4 @@
-"""What a frame-mounted IMU measures on the simulated truck (shared/spec/observe.md "IMU kinematics").
+"""What a frame-mounted IMU measures on the simulated truck (docs/model.md §9 "IMU").
 
 Frames (ROS REP 103 / REP 105): base_link is the body frame, x forward, y left, z up; its origin is
 the CG unless ``ImuMount.cg_in_base_link_m`` says where the CG is. The IMU frame is the fixed

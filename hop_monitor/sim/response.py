@@ -1,4 +1,4 @@
-"""The 3-DOF time response about an operating point, driven by the road (docs/model.md §3, observe.md).
+"""The 3-DOF time response about an operating point, driven by the road (docs/model.md §3, §9).
 
 The equations are the model's own: M, C, K from ``dynamics.matrices`` at an operating point from
 ``operating_point.operating_point`` (or the passive truck's ``dynamics.tyre_matrices``, eq. 3.9), and the
@@ -6,7 +6,7 @@ The equations are the model's own: M, C, K from ``dynamics.matrices`` at an oper
 an entry of M, C or K again.
 
 **Road input.** A tyre's deflection is its axle's downward displacement plus the road elevation under it
-(observe.md): front delta_f = z - a theta + u_f, rear delta_r = z + b theta + u_r. So the road at a
+(docs/model.md §9): front delta_f = z - a theta + u_f, rear delta_r = z + b theta + u_r. So the road at a
 contact patch enters exactly as a body bounce z would at that patch. The model's matrices are affine
 in each axle's k and c (docs/model.md eq. 4.12); the front tyres' share of K is
 K - K(k_f = 0) = k_f g_f w_f^T (w_f = (1, -a), g_f: the generalised force (z, theta, x) per newton of
@@ -19,7 +19,7 @@ likewise for C and for the rear. Hence
 (column 1 = the z column). The rear column is everything in K's z column that is not the front tyres':
 the rear tyres and, with the full pitch equation (eq. 3.8), the drive force's arm (h - z - u_r: the road
 under the rear contact patch shortens it as z does). A uniform step u_f = u_r = U is then exactly
--K(:, 1) U, balanced by z = -U, theta = 0, x' = 0: the body rises by U (observe.md's invariant).
+-K(:, 1) U, balanced by z = -U, theta = 0, x' = 0: the body rises by U (docs/model.md §9's invariant).
 
 **Lift-off** (optional). A tyre's normal force N0 + k delta + c delta' never pulls: it is clipped at
 zero, and its generalised force g (N - N0) follows. Airborne, the static load's share becomes gravity's

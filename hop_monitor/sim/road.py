@@ -1,13 +1,13 @@
 """Road roughness: ISO 8608 displacement profiles and the road input the two axles see.
 
-ISO 8608 (shared/spec/observe.md "Road input"): the one-sided displacement PSD of a road class is
+ISO 8608 (docs/model.md §9 "Road"): the one-sided displacement PSD of a road class is
 G_d(n) = G_d(n0) (n / n0)^-2, n0 = 0.1 cycle/m, n in cycles/m. A profile is synthesised as a sum of
 sinusoids, one per spatial-frequency bin n_k of a uniform grid in the band, with amplitude
 sqrt(2 G_d(n_k) dn) and a phase drawn from a seeded ``numpy.random.Generator``: each sinusoid carries
 power G_d(n_k) dn, so the profile's PSD is G_d over the band. The sum is evaluated exactly on a
 uniform grid with one inverse real FFT; a shift of the profile (the rear axle, L = a + b behind the
 front) is a phase factor per bin, so the rear input is exactly the front's delayed by L / V.
-Elevation u is up positive (observe.md); ``rate`` columns are du/dt along the truck's path.
+Elevation u is up positive (docs/model.md §9); ``rate`` columns are du/dt along the truck's path.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ __all__ = ["ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM"
            "RoadInput", "time_grid", "displacement_psd_m3", "road_spectrum", "iso8608_profile", "iso8608_road", "zero_road",
            "step_road"]
 
-# Geometric-mean G_d(n0) per class, m^3 (observe.md: 16e-6 for A, x4 per class).
+# Geometric-mean G_d(n0) per class, m^3 (docs/model.md §9: 16e-6 for A, x4 per class).
 ROAD_CLASSES: dict[str, float] = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
 REFERENCE_SPATIAL_FREQUENCY_CPM = 0.1  # n0, cycles/m
-DEFAULT_BAND_CPM = (0.01, 10.0)  # synthesis band, cycles/m (observe.md)
+DEFAULT_BAND_CPM = (0.01, 10.0)  # synthesis band, cycles/m (docs/model.md §9)
 
 
 def _class_level(road_class: str) -> float:
@@ -189,7 +189,7 @@ def zero_road(duration_s: float, rate_hz: float) -> RoadInput:
 
 
 def step_road(duration_s: float, rate_hz: float, height_m: float, start_s: float = 0.0) -> RoadInput:
-    """The road under both axles rises by ``height_m`` at ``start_s`` (a uniform step: observe.md's invariant,
+    """The road under both axles rises by ``height_m`` at ``start_s`` (a uniform step: docs/model.md §9's invariant,
     the body settles at z = -U, theta = 0). The rate is 0: the step is a jump at a sample instant."""
     t = time_grid(duration_s, rate_hz)
     u = np.where(t >= start_s, float(height_m), 0.0)
