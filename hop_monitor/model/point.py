@@ -16,15 +16,15 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ..errors import HopMonitorError
+from .params import MAX_PAYLOAD_FRACTION
 from .operating_point import Feasibility, grade_percent_to_rad
 from .stability import ModelOptions, damping_ratio, evaluate
 from .truck import load_truck
 
-__all__ = ["KMH_PER_MPS", "MAX_PAYLOAD_OF_CAPACITY", "PointInputs", "PointVehicle", "PointOperatingPoint",
+__all__ = ["KMH_PER_MPS", "eigenvalue_records", "PointInputs", "PointVehicle", "PointOperatingPoint",
            "PointFeasibility", "PointEigenvalue", "PointChoices", "PointReport", "point_report"]
 
 KMH_PER_MPS = 3.6
-MAX_PAYLOAD_OF_CAPACITY = 1.5  # payloads up to 1.5 x the truck's capacity are evaluated (where the monitor clips)
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +83,15 @@ class PointEigenvalue:
     frequency_hz: float  # |omega| / 2 pi (eq. 4.2)
 
 
+def eigenvalue_records(roots) -> tuple[PointEigenvalue, ...]:
+    """Roots s of the 5-state form as records: zeta by eq. 4.1 (``stability.damping_ratio``; None for a zero
+    root), frequency |omega| / 2 pi (eq. 4.2). Used by ``point`` and ``hop-monitor simulate``."""
+    roots = [complex(s) for s in roots]
+    zetas = damping_ratio(roots) if roots else []
+    return tuple(PointEigenvalue(real_per_s=s.real, imag_rad_per_s=s.imag, zeta=float(z) if z == z else None,
+                                 frequency_hz=abs(s.imag) / (2 * math.pi)) for s, z in zip(roots, zetas))
+
+
 @dataclass(frozen=True, slots=True)
 class PointChoices:
     """The model choices the numbers depend on, in words."""
@@ -125,20 +134,17 @@ def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
     parameter ``overrides`` (validated names -> values); ``power_advisory``: the power limit does not
     make the point infeasible (as in the node)."""
     truck, params = load_truck(config, dict(overrides or {}))
-    max_payload_kg = truck.payload_capacity_kg * MAX_PAYLOAD_OF_CAPACITY
+    max_payload_kg = truck.payload_capacity_kg * MAX_PAYLOAD_FRACTION
     if not 0.0 <= payload_t * 1000.0 <= max_payload_kg:
         raise HopMonitorError(f"payload {payload_t:g} t is out of range: allowed [0, "
-                              f"{max_payload_kg / 1000:g}] t ({MAX_PAYLOAD_OF_CAPACITY:g} x capacity)")
+                              f"{max_payload_kg / 1000:g}] t ({MAX_PAYLOAD_FRACTION:g} x capacity)")
     options = ModelOptions.from_params(params, power_limit_infeasible=not power_advisory)
     vp = truck.at_payload(payload_t * 1000.0)
     v = evaluate(vp, speed_mps, grade_percent_to_rad(grade_percent), accel_mps2, options)
     op, flags = v.op, Feasibility(int(v.flags))
     case = v.case()
     roots = [s for s in case["eigenvalues"] if s == s]  # NaN roots: infeasible, no modes
-    zetas = damping_ratio(roots) if roots else []
-    eigen = [PointEigenvalue(real_per_s=s.real, imag_rad_per_s=s.imag, zeta=float(z) if z == z else None,
-                             frequency_hz=abs(s.imag) / (2 * math.pi))  # eq. 4.2
-             for s, z in zip(roots, zetas)]
+    eigen = list(eigenvalue_records(roots))
     return PointReport(
         truck=truck.id,
         inputs=PointInputs(speed_mps=speed_mps, speed_kmh=speed_mps * KMH_PER_MPS, grade_percent=grade_percent,

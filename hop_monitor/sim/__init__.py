@@ -25,7 +25,7 @@ _PUBLIC = {
     "response": ("TyreTerms", "TruckModel", "Response", "truck_model", "passive_model", "simulate", "settled_state",
                  "N_STATES", "STATE_NAMES"),
     "imu": ("ImuMount", "ImuNoise", "ImuRecord", "imu_measurement", "IMU_COLUMNS"),
-    "run": ("SimulationSetup", "Mode", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
+    "run": ("SimulationSetup", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
             "write_summary", "MAX_SAMPLES"),
 }
 __getattr__, __dir__, __all__ = lazy_exports(__name__, globals(), _PUBLIC)

@@ -19,14 +19,15 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..model.operating_point import grade_percent_to_rad, operating_point
-from ..model.point import KMH_PER_MPS, MAX_PAYLOAD_OF_CAPACITY
-from ..model.stability import ModelOptions, damping_ratio, evaluate, StabilityClass
+from ..model.params import MAX_PAYLOAD_FRACTION
+from ..model.point import KMH_PER_MPS, PointEigenvalue, eigenvalue_records
+from ..model.stability import ModelOptions, evaluate, StabilityClass
 from ..model.truck import load_truck
 from .imu import ImuMount, ImuNoise, ImuRecord, imu_measurement
 from .response import N_STATES, Response, TruckModel, settled_state, simulate, truck_model
 from .road import ROAD_CLASSES, RoadInput, iso8608_road, zero_road
 
-__all__ = ["SimulationSetup", "Mode", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
+__all__ = ["SimulationSetup", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
            "write_summary", "MAX_SAMPLES"]
 
 MAX_SAMPLES = 5_000_000  # rate x duration, as the synth command's limit
@@ -52,16 +53,6 @@ class SimulationSetup:
 
 
 @dataclass(frozen=True, slots=True)
-class Mode:
-    """One eigenvalue of the 5-state form at the operating point."""
-
-    real_per_s: float  # sigma
-    imag_rad_per_s: float  # omega
-    zeta: float  # eq. 4.1 (NaN for a zero root)
-    frequency_hz: float  # |omega| / 2 pi (eq. 4.2)
-
-
-@dataclass(frozen=True, slots=True)
 class Simulation:
     truck_id: str
     setup: SimulationSetup
@@ -70,7 +61,7 @@ class Simulation:
     response: Response
     imu: ImuRecord
     verdict: str  # the model's class at the operating point (StabilityClass name)
-    modes: tuple[Mode, ...]
+    modes: tuple[PointEigenvalue, ...]  # the upper-half-plane roots (omega >= 0)
 
 
 def _check_setup(s: SimulationSetup) -> None:
@@ -95,10 +86,10 @@ def run_simulation(setup: SimulationSetup, *, config: str | Path | None = None,
     limit is advisory (the truck *is* at that speed). Bad input raises ConfigError with one line."""
     _check_setup(setup)
     truck, params = load_truck(config, dict(overrides or {}))
-    max_payload_kg = truck.payload_capacity_kg * MAX_PAYLOAD_OF_CAPACITY
+    max_payload_kg = truck.payload_capacity_kg * MAX_PAYLOAD_FRACTION
     if not 0.0 <= setup.payload_t * 1000.0 <= max_payload_kg:
         raise ConfigError(f"payload {setup.payload_t:g} t is out of range: allowed [0, {max_payload_kg / 1000:g}] t "
-                          f"({MAX_PAYLOAD_OF_CAPACITY:g} x capacity)")
+                          f"({MAX_PAYLOAD_FRACTION:g} x capacity)")
     options = ModelOptions.from_params(params, power_limit_infeasible=False)
     vp = truck.at_payload(setup.payload_t * 1000.0)
     speed, beta = setup.speed_kmh / KMH_PER_MPS, float(grade_percent_to_rad(setup.grade_percent))
@@ -115,10 +106,7 @@ def run_simulation(setup: SimulationSetup, *, config: str | Path | None = None,
     initial = settled_state(model, road) + np.asarray(setup.initial_state, dtype=np.float64)
     response = simulate(model, road, initial, lift_off=setup.lift_off)
     imu = imu_measurement(response, setup.mount, setup.noise, np.random.default_rng([setup.seed, 1]))
-    eig = model.eigenvalues
-    modes = tuple(Mode(real_per_s=float(s.real), imag_rad_per_s=float(s.imag), zeta=float(z),
-                       frequency_hz=abs(float(s.imag)) / (2 * math.pi))
-                  for s, z in zip(eig, damping_ratio(eig)) if s.imag >= 0)
+    modes = eigenvalue_records([s for s in model.eigenvalues if s.imag >= 0])
     return Simulation(truck_id=truck.id, setup=setup, model=model, road=road, response=response, imu=imu,
                       verdict=StabilityClass(int(verdict.stability_class)).name, modes=modes)
 
