@@ -80,3 +80,66 @@ def test_robust_worst_zeta_is_the_reference_bisection_for_any_pivot(speed_kind):
         assert exact <= z <= exact + 2.0**-27
         checked += 1
     assert checked > 30
+
+
+_EDGE_SCRIPT = r'''
+import numpy as np
+from hop_monitor.model.margins import robust_worst_zeta, vehicle_rows
+from hop_monitor.model.routh import worst_zeta
+from hop_monitor.model.stability import ModelOptions, prepare
+from hop_monitor.model.truck import load_truck
+from hop_monitor.model.uncertainty import UncertaintySet
+
+truck, _ = load_truck(CONFIG)
+opts = ModelOptions(power_limit_infeasible=False)
+unc = UncertaintySet.build(0.15, 3)
+vp = truck.at_payload(220e3)
+vrow, grade = vehicle_rows(vp, 1)[0], float(np.arctan(-0.16))
+code, growing = np.empty(unc.size, np.int8), np.empty(unc.size, np.bool_)
+
+def robust(V, iters=28, pivot=-1):
+    z, _ = robust_worst_zeta(vrow, grade, 0.0, V, unc.levels, unc.inner, opts.full_pitch, False, pivot, iters,
+                             code, growing)
+    return z, growing.copy()
+
+speeds = np.linspace(8.0, 22.0, 57)
+counts = [robust(V)[1].sum() for V in speeds]
+edges = 0
+for i in np.flatnonzero(np.diff(counts))[:3]:  # a member of the set turns growing between these speeds
+    a, b = speeds[i], speeds[i + 1]
+    while np.nextafter(a, b) != b:  # to the last representable speed: that member's zeta is ~ 0 (rounding)
+        m = 0.5 * (a + b)
+        if m in (a, b):
+            break
+        a, b = (m, b) if robust(m)[1].sum() == counts[i] else (a, m)
+    for V in (a, b):
+        p = prepare(unc.apply(vp), V, grade, 0.0, opts)
+        f = np.flatnonzero(p.feasible)
+        ref, ref_growing = worst_zeta(p.mx.mass_diag[f], p.mx.damping[f], p.mx.stiffness[f])
+        for iters in (0, 28):
+            for pivot in (-1, 0):
+                z, g = robust(V, iters, pivot)
+                assert iters == 0 or np.array_equal(g[f], ref_growing), (V, iters, pivot)
+                assert iters == 0 or z == ref, (V, z, ref)
+    edges += 1
+assert edges >= 2, counts
+print("ended at", edges, "edges")
+'''
+
+
+def test_robust_worst_zeta_ends_when_a_member_is_on_the_edge_of_stability():
+    """A member of the robust set whose damping ratio is zero to rounding (the speed where it turns growing,
+    bisected to the last bit) -- the unstable truck passes such speeds. The sector test at z = 0 cannot be trusted
+    there, and the tournament used to pick that member again and again: the node hung in its cycle (found as a
+    node that did not exit on SIGINT). It must end, at any bisection depth and pivot, with the reference's answer.
+    Run in its own process so that a hang fails the test instead of stalling the suite."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    config = Path(__file__).resolve().parents[1] / "config" / "worn_tyres_truck.yaml"
+    try:
+        run = subprocess.run([sys.executable, "-c", f"CONFIG = {str(config)!r}\n" + _EDGE_SCRIPT],
+                             capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        pytest.fail("robust_worst_zeta did not return for a member on the edge of stability (hang)")
+    assert run.returncode == 0 and "ended at" in run.stdout, run.stderr[-2000:]

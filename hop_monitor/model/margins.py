@@ -182,7 +182,8 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, wheel_based, pi
         if best < 0:
             _mark_growing(code, growing)
             return np.nan, -1
-    while True:
+    least_hi, least_best = np.inf, -1
+    for _round in range(n + 2):  # a round per member at most (lo falls each round); the cap only guards rounding
         b0, b1, b2, b3, b4 = _member(v, lvl, inner, full_pitch, best // n_in, best % n_in)
         lo, hi = 0.0, 1.0
         for it in range(iters + 1):
@@ -200,11 +201,18 @@ def robust_worst_zeta(v, beta, ax, V, levels, inner, full_pitch, wheel_based, pi
                 _mark_growing(code, growing)
                 return np.nan, -1
             continue
-        nxt = _middle(code, 4)
+        if hi < least_hi:
+            least_hi, least_best = hi, best
+        # lo == 0: best was not clear at any z tried, so it ends the bisection at the least hi; and the sector
+        # test at z = 0 (the rotated product is p(s)^2, repeated roots) cannot be trusted to find members below
+        # (a barely stable member "hit" itself there, and the tournament never ended: the node hung)
+        nxt = _middle(code, 4) if lo > 0.0 else -1
         if nxt < 0:
             _mark_growing(code, growing)
             return hi, best
         best = nxt
+    _mark_growing(code, growing)  # rounding made the tournament cycle: the least damped member met
+    return least_hi, least_best
 
 
 @njit(cache=True)
