@@ -18,7 +18,7 @@ from .batches import (CycleContext, CycleKind, DecisionColumns, Decisions, Evalu
                       InputReadings, MonitorCounters, SplitEvaluation, StatusFacts)
 from .channels import (INPUT_NAMES, INPUTS, MODE_FIELDS, OUTPUTS, QOS_POLICIES, RESULTS_NODE_NAME, InputChannel,
                        MessageForm, ModesValue, OutputChannel, OutputContext, Publish, QosKind, QosPolicy,
-                       input_channel, output_channel)
+                       IMU_INPUT, STREAMS, StreamChannel, input_channel, output_channel)
 from .estimator import BACKENDS, FilterConfig, make_filter
 from .hysteresis import Hysteresis
 from .pipeline import Monitor
@@ -32,7 +32,7 @@ from .units import format_number, grade_to_rad, payload_to_kg, reading_to_si
 
 __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "RESULTS_NODE_NAME", "InputChannel",
            "MessageForm", "ModesValue", "OutputChannel", "OutputContext", "Publish", "QosKind", "QosPolicy",
-           "input_channel", "output_channel", "BACKENDS", "FilterConfig", "make_filter", "BACKWARD_JUMP_S",
+           "input_channel", "output_channel", "IMU_INPUT", "STREAMS", "StreamChannel", "BACKENDS", "FilterConfig", "make_filter", "BACKWARD_JUMP_S",
            "CycleResult", "DiagnosticsThrottle", "Hysteresis", "InputStatus", "Mode", "Monitor", "MonitorSettings",
            "diagnostic_statuses", "status_name", "stopped_message", "no_clock_text", "format_number", "grade_to_rad", "payload_to_kg", "reading_to_si",
            # settings and limits

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from .result import CycleResult
 
 __all__ = ["QosKind", "QosPolicy", "QOS_POLICIES", "MessageForm", "InputChannel", "INPUTS", "INPUT_NAMES",
-           "input_channel", "Publish", "OutputChannel", "OUTPUTS", "output_channel", "MODE_FIELDS",
+           "input_channel", "StreamChannel", "IMU_INPUT", "STREAMS", "Publish", "OutputChannel", "OUTPUTS", "output_channel", "MODE_FIELDS",
            "MODES_LABEL_NOTE", "ModesValue", "OutputContext", "RESULTS_NODE_NAME"]
 
 
@@ -140,6 +140,26 @@ INPUT_NAMES: tuple[str, ...] = tuple(ch.name for ch in INPUTS)
 
 def input_channel(name: str) -> InputChannel:
     return INPUTS[INPUT_NAMES.index(name)]
+
+
+@dataclass(frozen=True)
+class StreamChannel:
+    """An input that is not part of the operating point: no Kalman filter, never required, read as a whole
+    message (``monitor.observed``): the IMU, from which the observed modes come (docs/model.md §10)."""
+
+    name: str  # also its topic, relative to the node's namespace
+    msgtype: str
+    quantity: str
+    qos: QosKind = QosKind.SENSOR
+
+    @property
+    def topic(self) -> str:
+        return self.name
+
+
+IMU_INPUT = StreamChannel("imu", "sensor_msgs/msg/Imu", "frame IMU: specific force (m/s^2), angular rate (rad/s) "
+                          "and orientation, in the IMU's frame (imu.* parameters: its mount on base_link)")
+STREAMS: tuple[StreamChannel, ...] = (IMU_INPUT,)
 
 
 # ---------------------------------------------------------------- outputs
