@@ -17,14 +17,15 @@ import numpy as np
 from rosbags.interfaces import Connection
 
 from ..errors import BagError
-from ..monitor import INPUTS, OUTPUTS, RESULTS_NODE_NAME, DiagnosticsThrottle, OutputChannel, OutputContext, Publish
+from ..monitor import (INPUTS, OBSERVED_FIELDS, OBSERVED_LABELS, OUTPUTS, RESULTS_NODE_NAME, DiagnosticsThrottle,
+                       OutputChannel, OutputContext, Publish)
 from ..staging import clear_stage
 from .messages import TYPESTORE, Builder, builder
 from .qos import rosbags_qos
 from .replay import ReplayResult, series, summarize
 from .storage import WRITTEN_BY, discard_partial, not_our_bag, open_writer, remove_bag
 
-__all__ = ["Progress", "TIMELINE_FIELDS", "write_timeline", "write_results_bag", "write_replay_outputs"]
+__all__ = ["Progress", "TIMELINE_FIELDS", "OBSERVED_TIMELINE_FIELDS", "write_timeline", "write_observed_timeline", "write_results_bag", "write_replay_outputs"]
 
 Progress = Callable[[str, int, int], None]  # (stage, done, total)
 
@@ -51,6 +52,30 @@ def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = No
                             g(s["payload_t"][i]), r.message])
                 if progress and (i % 2000 == 0 or i == n - 1):
                     progress("timeline.csv", i + 1, n)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+OBSERVED_TIMELINE_FIELDS = ("t_s", "stamp_ns", "state", "level", "hop_detected", "out_of_calibration",
+                            *(f"{label}_{name}" for label in OBSERVED_LABELS for name in OBSERVED_FIELDS[:-2]),
+                            "message")
+
+
+def write_observed_timeline(res: ReplayResult, path: Path) -> None:
+    """observed_modes.csv: one row per observed-modes update (``OBSERVED_TIMELINE_FIELDS``): observed beside
+    predicted frequency and zeta per mode, the hop and calibration rules' outcome."""
+    t0 = res.t0_ns * 1e-9
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        with tmp.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(OBSERVED_TIMELINE_FIELDS)
+            for o in res.observed:
+                w.writerow([f"{o.time_s - t0:.3f}", int(round(o.time_s * 1e9)), o.state.name, o.level_name,
+                            int(o.hop_detected), " ".join(o.out_of_calibration),
+                            *(repr(x) for label in OBSERVED_LABELS for x in o.mode(label).as_row()[:-2]),
+                            o.message(res.info["topics"].get("imu", "/imu"))])
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -88,7 +113,12 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
                   for topic, msgtype in msgs.topics]
         streams = [_OutputStream(ch, w.add_connection(ch.resolved(), ch.msgtype, typestore=TYPESTORE,
                                                       offered_qos_profiles=[rosbags_qos(ch.qos)]), builder(ch.msgtype))
-                   for ch in OUTPUTS]
+                   for ch in OUTPUTS if ch.publish is not Publish.ON_OBSERVATION]
+        observed_streams = [_OutputStream(ch, w.add_connection(ch.resolved(), ch.msgtype, typestore=TYPESTORE,
+                                                               offered_qos_profiles=[rosbags_qos(ch.qos)]),
+                                          builder(ch.msgtype))
+                            for ch in OUTPUTS if ch.publish is Publish.ON_OBSERVATION]
+        j, n_obs = 0, len(res.observed)
         k, n_in = 0, len(msgs)
         n = len(res.results)
         for i, r in enumerate(res.results):
@@ -98,6 +128,11 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
             while k < n_in and msgs.receive_ns[k] <= t_ns:
                 w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
                 k += 1
+            while j < n_obs and res.observed[j].time_s <= r.time_s:  # the IMU timer's outputs, at their updates
+                o, o_ns = res.observed[j], int(round(res.observed[j].time_s * 1e9))
+                for s in observed_streams:
+                    w.write(s.connection, o_ns, s.build(s.channel.value(o, ctx), o_ns))
+                j += 1
             diagnostics_due = None
             for s in streams:  # in OUTPUTS' order: the order the node publishes them in a cycle
                 publish = s.channel.publish
@@ -128,7 +163,7 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
     only if it is a bag hop-monitor wrote (anything else there is refused: BagError, nothing touched)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    files = ("summary.json", "timeline.csv", "report.png")
+    files = ("summary.json", "timeline.csv", "observed_modes.csv", "report.png")
     for name in files:
         if (out / name).is_dir() and not (out / name).is_symlink():
             raise BagError(f"{out / name}: is a directory, not an output of hop-monitor replay (use another --out)")
@@ -147,6 +182,8 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
     try:
         summ = summarize(res)
         write_timeline(res, stage / "timeline.csv", progress)
+        if res.observed:
+            write_observed_timeline(res, stage / "observed_modes.csv")
         if plot:
             from ..study.plots import replay_report
             s = series(res)
@@ -156,7 +193,7 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
         if results_bag:
             write_results_bag(res, stage / "results_bag", storage, progress=progress)
         (stage / "summary.json").write_text(json.dumps(summ, indent=2))
-        for name in ("timeline.csv", "report.png", "results_bag", "summary.json"):  # summary.json last
+        for name in ("timeline.csv", "observed_modes.csv", "report.png", "results_bag", "summary.json"):  # summary last
             if (stage / name).exists():
                 (stage / name).replace(out / name)
     except KeyboardInterrupt as exc:

@@ -8,7 +8,7 @@ Its files (timeline, results bag, report) are ``bags.outputs``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -17,10 +17,12 @@ import numpy as np
 from ..errors import ConfigError
 from ..model.stability import StabilityClass
 from ..model.truck import TruckDescription, load_truck
-from ..monitor import BACKENDS, CycleResult, Monitor, MonitorSettings
+from ..monitor import (BACKENDS, OBSERVED_LABELS, CycleResult, ImuTracker, Monitor, MonitorSettings, ObservedModes, ObserveSettings,
+                       observe_recording)
+from .imu import IMU_TOPIC, read_imu
 from .inputs import InputMessages, gc_paused, read_inputs
 
-__all__ = ["ReplayResult", "replay", "series", "summarize"]
+__all__ = ["ReplayResult", "replay", "series", "summarize", "summarize_observed"]
 
 
 @dataclass
@@ -31,6 +33,7 @@ class ReplayResult:
     settings: MonitorSettings
     inputs: InputMessages | None = None
     t0_ns: int = 0  # bag time of the first cycle
+    observed: list[ObservedModes] = field(default_factory=list)  # the IMU's observed modes, one per update
 
     def verdict_sequence(self) -> list[str]:
         """Run-length-encoded verdicts: the order of distinct verdicts."""
@@ -43,20 +46,22 @@ class ReplayResult:
 
 def replay(path: str | Path, *, config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
            topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None,
-           estimator: str = "compiled") -> ReplayResult:
+           estimator: str = "compiled", imu_topic: str = IMU_TOPIC) -> ReplayResult:
     """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time
     (``Monitor.run_offline``: the node's feed/step, a whole bag at a time). ``estimator`` is the
     input filters' backend: compiled (default, fast) or filterpy (the node's default); the params
-    file's ``estimator.backend`` is the node's and does not apply here."""
+    file's ``estimator.backend`` is the node's and does not apply here. When the bag has ``imu_topic``
+    (and observe.enabled), the IMU goes through the node's ``ImuTracker`` too (``observe_recording``): one
+    ``ObservedModes`` per observe.update_period_s, attached to each cycle as the node attaches it."""
     if estimator not in BACKENDS:
         raise ConfigError(f"--estimator {estimator!r}: expected one of {', '.join(BACKENDS)}")
     truck, params = load_truck(config, overrides)
     settings = replace(MonitorSettings.from_params(params), estimator_backend=estimator)
     with gc_paused():
-        return _replay(path, truck, params, settings, topics, progress)
+        return _replay(path, truck, params, settings, topics, progress, imu_topic)
 
 
-def _replay(path, truck, params, settings, topics, progress) -> ReplayResult:
+def _replay(path, truck, params, settings, topics, progress, imu_topic) -> ReplayResult:
     msgs, info = read_inputs(path, params, topics)
     mon = Monitor(truck, settings)
     period_ns = int(round(1e9 / params["monitor.rate_hz"]))
@@ -69,7 +74,17 @@ def _replay(path, truck, params, settings, topics, progress) -> ReplayResult:
                               np.searchsorted(msgs.receive_ns, tick_ns, side="right"), progress)
     info["cycles"] = n_cycles
     info["rate_hz"] = params["monitor.rate_hz"]
-    return ReplayResult(results, info, truck, settings, msgs, t0)
+    observed: list[ObservedModes] = []
+    imu = read_imu(path, imu_topic) if params["observe.enabled"] else None
+    if imu is not None and len(imu) and results:
+        tracker = ImuTracker(ObserveSettings.from_params(params))
+        period = params["observe.update_period_s"]
+        t_first, t_last = results[0].time_s, results[-1].time_s
+        update_s = t_first + period * np.arange(1, int((t_last - t_first) // period) + 1)
+        observed = observe_recording(tracker, imu.receive_ns * 1e-9, imu.stamp_s, imu.accel_mps2, imu.gyro_rad_s,
+                                     results, update_s)
+        info["topics"] = {**info["topics"], "imu": imu.topic}
+    return ReplayResult(results, info, truck, settings, msgs, t0, observed)
 
 
 # ---------------------------------------------------------------- summary
@@ -128,4 +143,43 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
             "warning_episodes": episodes, "warnings_raised": len(episodes),
             "verdict_sequence": res.verdict_sequence(), "rejected_inputs": rejected,
             "clock_resets": int(last.values.get("clock_resets", 0)) if last else 0,
-            "input_messages": len(res.inputs)}
+            "input_messages": len(res.inputs),
+            **({"observed": summarize_observed(res)} if res.observed else {})}
+
+
+def summarize_observed(res: ReplayResult) -> dict[str, Any]:
+    """The IMU's observed modes over the bag: updates by state, per mode the median observed frequency and zeta
+    beside the median predicted ones, time out of calibration, and the hop-detected episodes."""
+    obs = res.observed
+    t0 = res.t0_ns * 1e-9
+    period = obs[1].time_s - obs[0].time_s if len(obs) > 1 else 0.0
+    states: dict[str, int] = {}
+    for o in obs:
+        states[o.state.name] = states.get(o.state.name, 0) + 1
+
+    def median(values: list[float]) -> float | None:
+        v = np.array(values, dtype=np.float64)
+        v = v[np.isfinite(v)]
+        return round(float(np.median(v)), 4) if v.size else None
+
+    modes = {}
+    for label in OBSERVED_LABELS:
+        rows = [o.mode(label) for o in obs]
+        modes[label] = {"identified": int(sum(np.isfinite(r.zeta) for r in rows)),
+                        "frequency_hz": median([r.frequency_hz for r in rows]),
+                        "predicted_frequency_hz": median([r.predicted_frequency_hz for r in rows]),
+                        "zeta": median([r.zeta for r in rows]), "predicted_zeta": median([r.predicted_zeta for r in rows]),
+                        "out_of_calibration_s": round(period * sum(label in o.out_of_calibration for o in obs), 3)}
+    episodes, start = [], None
+    for i, o in enumerate(obs + [None]):
+        hop = o is not None and o.hop_detected
+        if hop and start is None:
+            start = i
+        elif not hop and start is not None:
+            episodes.append({"start_s": round(obs[start].time_s - t0, 3), "end_s": round(obs[i - 1].time_s - t0, 3),
+                             "reason": obs[start].hop_reason})
+            start = None
+    last = obs[-1].counts
+    return {"topic": res.info["topics"].get("imu"), "updates": len(obs), "update_period_s": round(period, 6),
+            "states": states, "modes": modes, "hop_episodes": episodes, "hops_detected": len(episodes),
+            "imu_accepted": last.accepted, "imu_rejected": dict(last.rejected), "imu_gaps": last.gaps}

@@ -43,6 +43,8 @@ __all__ = [
     "TRUCK_PARAMS",
     "MONITOR_PARAMS",
     "INPUT_PARAMS",
+    "OBSERVE_PARAMS",
+    "IMU_PARAMS",
     "ESTIMATOR_PARAMS",
     "SPEED_KINDS",
     "ESTIMATOR_BACKENDS",
@@ -194,7 +196,32 @@ ESTIMATOR_PARAMS: tuple[ParamSpec, ...] = (
               choices=ESTIMATOR_BACKENDS),
 )
 
-ALL_PARAMS: tuple[ParamSpec, ...] = TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS + ESTIMATOR_PARAMS
+# The observed modes (monitor.observed, docs/model.md §10): the IMU window and its rules.
+OBSERVE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("observe.enabled", bool, "watch the IMU on 'imu' and publish ~/observed_modes and the 'observed "
+              "modes' status", default=True),
+    _f("observe.window_s", "IMU window of the modal identification", "s", 10.0, 600.0, default=60.0),
+    _f("observe.update_period_s", "how often the observed modes are identified (off the margin cycle)", "s",
+       0.1, 600.0, default=2.0),
+    _f("observe.hop_zeta_sigmas", "hop detected when an observed zeta + this many sigma < 0", "", 0.0, 10.0,
+       default=2.0),
+    _f("observe.calibration_sigmas", "model out of calibration when observed and predicted zeta differ by more "
+       "than this many sigma ...", "", 0.5, 20.0, default=3.0),
+    _f("observe.calibration_hold_s", "... for this long", "s", 0.0, 3600.0, default=30.0),
+)
+
+# The IMU's mount: the base_link -> imu transform (REP 103 axes; rpy as tf2's setRPY / a URDF joint).
+IMU_PARAMS: tuple[ParamSpec, ...] = (
+    _f("imu.x_m", "IMU position in base_link, forward", "m", -50.0, 50.0, default=0.0),
+    _f("imu.y_m", "IMU position in base_link, left", "m", -50.0, 50.0, default=0.0),
+    _f("imu.z_m", "IMU position in base_link, up", "m", -50.0, 50.0, default=0.0),
+    _f("imu.roll_rad", "IMU mount roll about base_link x", "rad", -3.1416, 3.1416, default=0.0),
+    _f("imu.pitch_rad", "IMU mount pitch about base_link y", "rad", -3.1416, 3.1416, default=0.0),
+    _f("imu.yaw_rad", "IMU mount yaw about base_link z", "rad", -3.1416, 3.1416, default=0.0),
+)
+
+ALL_PARAMS: tuple[ParamSpec, ...] = (TRUCK_PARAMS + MONITOR_PARAMS + INPUT_PARAMS + ESTIMATOR_PARAMS + OBSERVE_PARAMS
+                                     + IMU_PARAMS)
 _BY_NAME: dict[str, ParamSpec] = {p.name: p for p in ALL_PARAMS}
 
 

@@ -9,6 +9,7 @@
 ``status``      the wording: messages, key-values, input statuses, mode labels, /diagnostics statuses
 ``result``      ``CycleResult``: what one cycle publishes, its text built on first use
 ``pipeline``    the cycle: fresh inputs -> operating point -> model -> hysteresis -> ``CycleResult``
+``observed``    the IMU window, its observed modes (SSI, envelope) and the hop / calibration rules, off the cycle
 
 Other layers import the monitor from here (``from hop_monitor.monitor import Monitor``): the names
 below are its public API, whichever module inside holds them.
@@ -21,13 +22,15 @@ from .channels import (INPUT_NAMES, INPUTS, MODE_FIELDS, OUTPUTS, QOS_POLICIES, 
                        IMU_INPUT, STREAMS, StreamChannel, input_channel, output_channel)
 from .estimator import BACKENDS, FilterConfig, make_filter
 from .hysteresis import Hysteresis
+from .observed import (OBSERVED_FIELDS, OBSERVED_LABELS, ImuTracker, ObservedModeRow, ObservedModes, ObservedState,
+                       ObserveSettings, observe_recording, predicted_modes)
 from .pipeline import Monitor
 from .result import CycleResult
 from .settings import (BACKWARD_JUMP_S, MAX_ACCEL_MPS2, REJECT_WINDOW_S, STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS,
                        MonitorSettings)
 from .status import (DiagnosticsThrottle, InputStatus, Mode, ModeLabeller, StatusText, diagnostic_statuses,
                      infeasible_text, input_statuses, label_modes, no_clock_text, no_verdict_text, status_name,
-                     stopped_message, verdict_message, verdict_text)
+                     observed_status, stopped_message, verdict_message, verdict_text)
 from .units import format_number, grade_to_rad, payload_to_kg, reading_to_si
 
 __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "RESULTS_NODE_NAME", "InputChannel",
@@ -40,6 +43,9 @@ __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "R
            # the wording, usable on its own
            "ModeLabeller", "StatusText", "label_modes", "input_statuses", "verdict_message", "verdict_text",
            "infeasible_text", "no_verdict_text",
+           # the observed modes (the IMU)
+           "OBSERVED_FIELDS", "OBSERVED_LABELS", "ImuTracker", "ObservedModeRow", "ObservedModes", "ObservedState",
+           "ObserveSettings", "observe_recording", "predicted_modes", "observed_status",
            # the typed batch records
            "CycleContext", "CycleKind", "DecisionColumns", "Decisions", "Evaluation", "EvaluationFailure",
            "InputReadings", "MonitorCounters", "SplitEvaluation", "StatusFacts"]

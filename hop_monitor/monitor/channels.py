@@ -29,6 +29,7 @@ from .estimator import GRADE, PAYLOAD, SPEED, FilterConfig
 from .units import grade_to_rad, payload_to_kg, reading_to_si
 
 if TYPE_CHECKING:
+    from .observed import ObservedModes
     from .result import CycleResult
 
 __all__ = ["QosKind", "QosPolicy", "QOS_POLICIES", "MessageForm", "InputChannel", "INPUTS", "INPUT_NAMES",
@@ -169,6 +170,7 @@ class Publish(enum.Enum):
     EVERY_CYCLE = "every cycle"
     ON_CHANGE = "when its value changes"
     THROTTLED = "every diagnostics period, and at once when the level or the verdict changes"
+    ON_OBSERVATION = "every observed-modes update (observe.update_period_s), off the margin cycle"
 
 
 MODE_FIELDS = ("sigma_per_s", "omega_rad_s", "zeta", "frequency_hz", "passive_zeta", "label")
@@ -202,7 +204,8 @@ class OutputChannel:
     msgtype: str
     qos: QosKind
     publish: Publish
-    value: Callable[["CycleResult", OutputContext], Any]  # float, str, ModesValue or diagnostic statuses
+    # float, str, ModesValue or diagnostic statuses, from a CycleResult (an ObservedModes for ON_OBSERVATION)
+    value: Callable[[Any, OutputContext], Any]
     description: str
 
     def resolved(self, node_name: str = RESULTS_NODE_NAME) -> str:
@@ -214,6 +217,13 @@ def _modes(r: "CycleResult", ctx: OutputContext) -> ModesValue:
     n, w = len(r.modes), len(MODE_FIELDS)
     return ModesValue((("mode", n, n * w), (",".join(MODE_FIELDS) + MODES_LABEL_NOTE, w, w)),
                       [x for m in r.modes for x in m.as_row()])
+
+
+def _observed_modes(o: "ObservedModes", ctx: OutputContext) -> ModesValue:
+    from .observed import OBSERVED_FIELDS
+    n, w = len(o.modes), len(OBSERVED_FIELDS)
+    return ModesValue((("mode", n, n * w), (",".join(OBSERVED_FIELDS) + MODES_LABEL_NOTE, w, w)),
+                      [x for m in o.modes for x in m.as_row()])
 
 
 def _diagnostics(r: "CycleResult", ctx: OutputContext):
@@ -233,8 +243,13 @@ OUTPUTS: tuple[OutputChannel, ...] = (
                   lambda r, ctx: r.verdict.name, "STABLE, POTENTIALLY_UNSTABLE, UNSTABLE, INFEASIBLE or STALE"),
     OutputChannel("modes", "~/modes", "std_msgs/msg/Float64MultiArray", QosKind.RELIABLE, Publish.EVERY_CYCLE,
                   _modes, "oscillatory modes, least damped first: " + ", ".join(MODE_FIELDS) + MODES_LABEL_NOTE),
+    OutputChannel("observed_modes", "~/observed_modes", "std_msgs/msg/Float64MultiArray", QosKind.RELIABLE,
+                  Publish.ON_OBSERVATION, _observed_modes,
+                  "modes observed in the IMU window (bounce row, then pitch; NaN when not identified) beside the "
+                  "predicted ones: frequency_hz, frequency_std_hz, zeta, zeta_std, envelope_growth_per_s, "
+                  "predicted_frequency_hz, predicted_zeta, hop (1: this mode's hop rule fired), label" + MODES_LABEL_NOTE),
     OutputChannel("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QosKind.RELIABLE,
-                  Publish.THROTTLED, _diagnostics, "power hop status and one status per input"),
+                  Publish.THROTTLED, _diagnostics, "power hop status, one status per input, and the observed modes when an IMU is watched"),
 )
 
 

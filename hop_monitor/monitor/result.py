@@ -22,7 +22,7 @@ class CycleResult:
 
     __slots__ = ("time_s", "verdict", "raw_class", "margin", "robust_margin", "zeta_min", "frequency_hz",
                  "growth_rate_per_s", "max_safe_speed_mps", "level", "speed_mps", "accel_mps2", "grade_rad",
-                 "payload_kg", "alarm", "_text", "_modes", "_context", "_built", "_mode_list")
+                 "payload_kg", "alarm", "observed", "_text", "_modes", "_context", "_built", "_mode_list")
 
     def __init__(self, time_s: float, verdict: StabilityClass, raw_class: StabilityClass, margin: float,
                  robust_margin: float, zeta_min: float, frequency_hz: float, growth_rate_per_s: float,
@@ -39,6 +39,9 @@ class CycleResult:
         self.speed_mps, self.accel_mps2, self.grade_rad, self.payload_kg = speed_mps, accel_mps2, grade_rad, payload_kg
         self._text, self._modes, self._context = text, modes, context
         self.alarm = alarm  # the debounced warning (Hysteresis.active) is raised
+        # the latest observed modes (monitor.observed.ObservedModes) when an IMU is watched: whoever runs the
+        # ImuTracker (the node, the replay) attaches its last update, and /diagnostics shows it beside the model
+        self.observed = None
         self._built: StatusText | None = None
         self._mode_list: tuple[Mode, ...] | None = None
 

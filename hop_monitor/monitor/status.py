@@ -29,12 +29,13 @@ from .settings import MAX_ACCEL_MPS2, REJECT_WINDOW_S
 from .units import format_number
 
 if TYPE_CHECKING:
+    from .observed import ObservedModes
     from .result import CycleResult
 
 __all__ = ["Mode", "InputStatus", "StatusText", "StatusFacts", "label_modes", "ModeLabeller", "input_statuses",
            "common_values", "point_values", "operating_point_values", "verdict_message", "no_verdict_text",
            "infeasible_text", "verdict_text", "status_name", "diagnostic_statuses", "DiagnosticsThrottle",
-           "stopped_message", "no_clock_text"]
+           "stopped_message", "no_clock_text", "observed_status"]
 
 _fmt = format_number
 _SCAN_START_KMH = SCAN_START_SPEED_MPS * 3.6  # "from 8 km/h" in the messages
@@ -300,13 +301,14 @@ class DiagnosticsThrottle:
     the verdict changes (or the clock goes back). Shared by the node and the offline replay."""
 
     def __init__(self) -> None:
-        self._last: tuple[float, int, str] | None = None
+        self._last: tuple[float, int, str, str] | None = None
 
     def due(self, r: "CycleResult", period_s: float) -> bool:
         last = self._last
+        observed = r.observed.level_name if r.observed is not None else ""
         if (last is None or r.time_s - last[0] >= period_s or r.time_s < last[0]
-                or int(r.level) != last[1] or r.verdict.name != last[2]):
-            self._last = (r.time_s, int(r.level), r.verdict.name)
+                or int(r.level) != last[1] or r.verdict.name != last[2] or observed != last[3]):
+            self._last = (r.time_s, int(r.level), r.verdict.name, observed)
             return True
         return False
 
@@ -337,4 +339,15 @@ def diagnostic_statuses(r: "CycleResult", hardware_id: str, input_names: Mapping
     for s in r.inputs:
         out.append((status_name(node_name, f"input {input_names.get(s.name, s.name)}"), s.level, s.message,
                     hardware_id, s.values))
+    if r.observed is not None:
+        out.append(observed_status(r.observed, hardware_id, input_names.get("imu", "/imu"), node_name))
     return out
+
+
+def observed_status(o: "ObservedModes", hardware_id: str, imu_topic: str = "/imu",
+                    node_name: str = "/hop_monitor") -> tuple[str, DiagnosticLevel, str, str, dict[str, str]]:
+    """The "observed modes" status: ERROR "hop detected: ..." (whatever the model says), WARN "model out of
+    calibration: ...", OK with the observed modes beside the predicted ones, STALE when the IMU went quiet
+    (monitor.observed: the rules)."""
+    return (status_name(node_name, "observed modes"), DiagnosticLevel[o.level_name], o.message(imu_topic),
+            hardware_id, o.values())
