@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import HopMonitorError
 from .model.params import ESTIMATOR_BACKENDS, parse_override
-from .monitor import INPUTS, OUTPUTS
+from .monitor import IMU_INPUT, INPUTS, OUTPUTS
 from .model.point import KMH_PER_MPS, PointReport, point_report
 from .model.stability import ModelOptions
 from .model.truck import load_truck
@@ -317,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     for ch in INPUTS:  # --speed-topic, --grade-topic, --payload-topic
         rp.add_argument(f"--{ch.name}-topic", default=f"/{ch.topic}", metavar="TOPIC",
                         help=f"{ch.name} topic (default /{ch.topic})")
+    rp.add_argument(f"--{IMU_INPUT.name}-topic", default=f"/{IMU_INPUT.topic}", metavar="TOPIC",
+                    help=f"IMU topic (sensor_msgs/Imu; default /{IMU_INPUT.topic}): observed modes when the bag has it "
+                         "(observe.enabled)")
     rp.add_argument("--estimator", choices=ESTIMATOR_BACKENDS, default="compiled",
                     help="input filters' backend: compiled (default, fast) or filterpy (the node's default; "
                          "same estimates to rounding, ~30x slower)")
@@ -451,7 +454,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = replay(args.bag, config=args.config, overrides=overrides,
                  topics={ch.name: getattr(args, f"{ch.name}_topic") for ch in INPUTS},
-                 progress=progress, estimator=args.estimator)
+                 progress=progress, estimator=args.estimator, imu_topic=getattr(args, f"{IMU_INPUT.name}_topic"))
     wall = time.perf_counter() - t0
     if bar:
         bar.close()
@@ -484,8 +487,15 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     seq = summ["verdict_sequence"]
     shown = " -> ".join(seq[:12]) + (f" -> ... ({len(seq) - 12} more changes; all in summary.json)" if len(seq) > 12 else "")
     print(f"warning episodes: {summ['warnings_raised']}; verdicts: {shown}")
-    print(f"outputs in {out}/: timeline.csv summary.json" + ("" if args.no_plot else " report.png")
-          + ("" if args.no_bag else " results_bag/"))
+    obs = summ.get("observed")
+    if obs:
+        modes = "; ".join(f"{label} {m['frequency_hz']} Hz zeta {m['zeta']} (predicted {m['predicted_frequency_hz']} Hz "
+                          f"zeta {m['predicted_zeta']})" for label, m in obs["modes"].items() if m["identified"])
+        print(f"observed modes ({obs['topic']}, {obs['updates']} updates): {modes or 'none identified'}; "
+              f"hop detected: {obs['hops_detected']} episode(s)"
+              + "".join(f"\n  hop at {e['start_s']:.0f}-{e['end_s']:.0f} s: {e['reason']}" for e in obs["hop_episodes"][:5]))
+    print(f"outputs in {out}/: timeline.csv" + (" observed_modes.csv" if obs else "") + " summary.json"
+          + ("" if args.no_plot else " report.png") + ("" if args.no_bag else " results_bag/"))
     return 0
 
 

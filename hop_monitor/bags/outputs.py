@@ -81,6 +81,18 @@ def write_observed_timeline(res: ReplayResult, path: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _observed_series(res: ReplayResult):
+    """The report's observed-modes panels (study.plots.ObservedSeries) from the replay's updates."""
+    from ..study.plots import ObservedSeries
+    obs, t0 = res.observed, res.t0_ns * 1e-9
+
+    def col(name: str) -> dict[str, np.ndarray]:
+        return {label: np.array([getattr(o.mode(label), name) for o in obs]) for label in OBSERVED_LABELS}
+    return ObservedSeries(np.array([o.time_s - t0 for o in obs]), col("frequency_hz"), col("frequency_std_hz"),
+                          col("zeta"), col("zeta_std"), col("predicted_frequency_hz"), col("predicted_zeta"),
+                          np.array([o.hop_detected for o in obs]))
+
+
 # ---------------------------------------------------------------- results bag
 _UNSET = object()
 
@@ -189,7 +201,8 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
             s = series(res)
             replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
                           f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",
-                          stage / "report.png", hysteresis=res.settings.hysteresis)
+                          stage / "report.png", hysteresis=res.settings.hysteresis,
+                          observed=_observed_series(res) if res.observed else None)
         if results_bag:
             write_results_bag(res, stage / "results_bag", storage, progress=progress)
         (stage / "summary.json").write_text(json.dumps(summ, indent=2))

@@ -205,6 +205,8 @@ OBSERVE_PARAMS: tuple[ParamSpec, ...] = (
        0.1, 600.0, default=2.0),
     _f("observe.hop_zeta_sigmas", "hop detected when an observed zeta + this many sigma < 0", "", 0.0, 10.0,
        default=2.0),
+    _f("observe.hop_hold_s", "a detected hop is held this long after the last update that detected it", "s",
+       0.0, 600.0, default=10.0),
     _f("observe.calibration_sigmas", "model out of calibration when observed and predicted zeta differ by more "
        "than this many sigma ...", "", 0.5, 20.0, default=3.0),
     _f("observe.calibration_hold_s", "... for this long", "s", 0.0, 3600.0, default=30.0),

@@ -15,7 +15,9 @@ Rules (``ObservedModes``):
 - **hop detected** (ERROR, whatever the model says): an observed damping ratio below zero by more than
   ``hop_zeta_sigmas`` of its uncertainty (zeta + k sigma < 0: a lightly damped stable truck's estimate scatters
   around its small positive zeta and must not fire), or an envelope growing at a modal frequency over a few
-  cycles (``envelope_growth``'s stated thresholds).
+  cycles (``envelope_growth``'s stated thresholds, and at the window's dominant spectral peak). Held for
+  ``hop_hold_s`` after the last update that detected it (a hop that grew into its lift-off limit cycle no
+  longer grows, but it goes on), as the model's UNSTABLE is held.
 - **model out of calibration** (WARN): the observed and predicted zeta of the same mode differ by more than
   ``calibration_sigmas`` x sqrt(sigma_obs^2 + sigma_pred^2) (sigma_pred: the prediction's spread over the window,
   at least ``PREDICTION_FLOOR_ZETA``) at every update for ``calibration_hold_s`` or longer.
@@ -69,6 +71,7 @@ class ObserveSettings:
     stale_s: float = 1.0  # no IMU sample for this long: the observed modes are stale
     min_rate_hz: float = 90.0  # the window's mean sample rate must reach this (the IMU is meant to run >= 100 Hz)
     hop_zeta_sigmas: float = 2.0
+    hop_hold_s: float = 10.0  # a detected hop is held this long after the last update that detected it
     calibration_sigmas: float = 3.0
     calibration_hold_s: float = 30.0
     mount_rotation_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)  # base_link -> imu
@@ -84,6 +87,7 @@ class ObserveSettings:
                    min_window_s=min(float(params.get("observe.window_s", d.window_s)), d.min_window_s),
                    update_period_s=float(params.get("observe.update_period_s", d.update_period_s)),
                    hop_zeta_sigmas=float(params.get("observe.hop_zeta_sigmas", d.hop_zeta_sigmas)),
+                   hop_hold_s=float(params.get("observe.hop_hold_s", d.hop_hold_s)),
                    calibration_sigmas=float(params.get("observe.calibration_sigmas", d.calibration_sigmas)),
                    calibration_hold_s=float(params.get("observe.calibration_hold_s", d.calibration_hold_s)),
                    mount_rotation_xyzw=tuple(float(x) for x in q),
@@ -212,6 +216,7 @@ class ImuTracker:
         self._pred = {label: _Prediction() for label in OBSERVED_LABELS}
         self._disagree_since: dict[str, float | None] = {label: None for label in OBSERVED_LABELS}
         self._last_prediction_s: float | None = None
+        self._last_hop: tuple[float, str] | None = None  # (time, reason) of the last update that detected a hop
         self.latest: ObservedModes | None = None
 
     # ------------------------------------------------------------ inputs
@@ -364,6 +369,11 @@ class ImuTracker:
                                 f"({format_number(peak_hz, _G3)} Hz, the window's dominant oscillation)")
                     break
         state = ObservedState.OK if est.ok else ObservedState.NOT_IDENTIFIED
+        if hops:
+            self._last_hop = (now_s, "; ".join(hops))
+        elif self._last_hop is not None and 0.0 <= now_s - self._last_hop[0] < s.hop_hold_s:
+            # held: an oscillation that grew into its limit cycle no longer grows, but it is still the hop
+            hops = [f"{self._last_hop[1]} ({now_s - self._last_hop[0]:.0f} s ago)"]
         out = ObservedModes(now_s, state, "" if est.ok else est.reason, tuple(rows), bool(hops), "; ".join(hops),
                             tuple(r.label for r in rows if r.disagrees and r.disagreeing_s >= s.calibration_hold_s),
                             span, rate, self.counts, time.perf_counter() - t0)
@@ -423,7 +433,7 @@ def observe_recording(tracker: ImuTracker, imu_receive_s: np.ndarray, imu_stamp_
     ``observed`` is set to the last update at or before it (as the node attaches ``tracker.latest``)."""
     out: list[ObservedModes] = []
     i_imu = i_cyc = i_att = 0
-    n_imu, n_cyc = imu_receive_s.size, len(cycles)
+    n_cyc = len(cycles)
     for u in update_s.tolist():
         j = int(np.searchsorted(imu_receive_s, u, side="right"))
         if j > i_imu:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -203,8 +204,45 @@ _VERDICT_SHADE = {"POTENTIALLY_UNSTABLE": ("tab:orange", 0.18, "potentially unst
                   "INFEASIBLE": ("tab:blue", 0.08, "infeasible (standstill)")}
 
 
+@dataclass(frozen=True)
+class ObservedSeries:
+    """The replay's observed modes for the report: one entry per update; per mode (label -> array) the observed
+    frequency (Hz) and zeta with their 1 sigma, and the predicted ones; ``hop`` the updates that detected a hop."""
+
+    t_s: np.ndarray
+    frequency_hz: Mapping[str, np.ndarray]
+    frequency_std_hz: Mapping[str, np.ndarray]
+    zeta: Mapping[str, np.ndarray]
+    zeta_std: Mapping[str, np.ndarray]
+    predicted_frequency_hz: Mapping[str, np.ndarray]
+    predicted_zeta: Mapping[str, np.ndarray]
+    hop: np.ndarray
+
+
+_MODE_COLOURS = {"bounce": "tab:blue", "pitch": "tab:red"}
+
+
+def _observed_panels(axs, o: ObservedSeries) -> None:
+    """zeta and frequency, observed (points with 1-sigma bars) beside predicted (lines), per mode."""
+    for ax, obs, std, pred, label in ((axs[0], o.zeta, o.zeta_std, o.predicted_zeta, "ζ"),
+                                      (axs[1], o.frequency_hz, o.frequency_std_hz, o.predicted_frequency_hz,
+                                       "frequency (Hz)")):
+        for mode, colour in _MODE_COLOURS.items():
+            if mode not in obs:
+                continue
+            ax.plot(o.t_s, pred[mode], color=colour, lw=1.2, alpha=0.8, label=f"{mode} predicted")
+            ok = np.isfinite(obs[mode])
+            ax.errorbar(o.t_s[ok], obs[mode][ok], yerr=np.nan_to_num(std[mode][ok]), fmt="o", ms=3, color=colour,
+                        ecolor=colour, elinewidth=0.8, alpha=0.7, label=f"{mode} observed (IMU)")
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axs[0].axhline(0.0, color="tab:red", lw=1.0, ls="--")
+    axs[0].legend(loc="upper left", ncol=4, fontsize=9, frameon=False)
+
+
 def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: np.ndarray, zeta_sm: float,
-                  title: str, path: str | Path, hysteresis: float | None = None) -> Figure:
+                  title: str, path: str | Path, hysteresis: float | None = None,
+                  observed: ObservedSeries | None = None) -> Figure:
     """Margin and robust margin over speed, grade and payload; warning and unstable spans shaded.
 
     The three decision lines are labelled at the right edge of the margin panel: 0 (the warning
@@ -214,15 +252,25 @@ def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: n
     if hysteresis is None:
         from ..monitor import MonitorSettings
         hysteresis = MonitorSettings.hysteresis
-    fig = Figure(figsize=(13, 10.5), layout="constrained")
-    axs = fig.subplots(4, 1, sharex=True, gridspec_kw={"height_ratios": [2.4, 1, 1, 1]})
+    n_obs = 2 if observed is not None else 0
+    fig = Figure(figsize=(13, 10.5 + 4.2 * (n_obs > 0)), layout="constrained")
+    axs = fig.subplots(4 + n_obs, 1, sharex=True, gridspec_kw={"height_ratios": [2.4] + [1.6] * n_obs + [1, 1, 1]})
+    if observed is not None:
+        _observed_panels(axs[1:3], observed)
+        hop = np.asarray(observed.hop, dtype=bool)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], hop.astype(int), [0]])))
+        for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+            for ax in axs:
+                ax.axvspan(observed.t_s[a], observed.t_s[b - 1], facecolor="none", edgecolor="darkred", hatch="//",
+                           lw=0, label="hop detected (IMU)" if (k == 0 and ax is axs[0]) else None)
+    every_axis, axs = axs, np.concatenate([axs[:1], axs[1 + n_obs:]])  # axs: margin, speed, grade, payload
     for name, (colour, alpha, label) in _VERDICT_SHADE.items():
         on = verdicts == name
         if not on.any():
             continue
         edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
         for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-            for ax in axs:
+            for ax in every_axis:
                 ax.axvspan(t_s[a], t_s[min(b, len(t_s) - 1)], color=colour, alpha=alpha, lw=0,
                            label=label if (k == 0 and ax is axs[0]) else None)
     ax = axs[0]
