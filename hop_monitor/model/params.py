@@ -172,6 +172,7 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
 
 # The choices of two settings that code elsewhere switches on (operating_point, estimator, cli), declared here.
 SPEED_KINDS = ("ground", "wheel")  # input.speed_kind / a grid's model.speed_kind (docs/model.md §7.12)
+INPUT_SOURCES = ("topic", "fixed")  # input.*_source: an input read from its topic, or fixed by a parameter
 ESTIMATOR_BACKENDS = ("filterpy", "compiled")  # estimator.backend (estimator.BACKENDS implements them)
 
 # How inputs are read (node and replay alike).
@@ -183,6 +184,16 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
               default="percent", choices=("percent", "degrees", "radians")),
     ParamSpec("input.payload_unit", str, "unit of the std_msgs/Float64 on 'payload'", default="tonnes",
               choices=("tonnes", "kg")),
+    ParamSpec("input.speed_source", str, "where the speed comes from: its topic, or fixed at input.speed_fixed_mps",
+              default="topic", choices=INPUT_SOURCES),
+    _f("input.speed_fixed_mps", "the speed when input.speed_source is fixed", "m/s", 0.0, 60.0, default=0.0),
+    ParamSpec("input.grade_source", str, "where the grade comes from: its topic, or fixed at "
+              "input.grade_fixed_percent (e.g. a level test track)", default="topic", choices=INPUT_SOURCES),
+    _f("input.grade_fixed_percent", "the grade when input.grade_source is fixed, positive uphill", "%", -100.0, 100.0,
+       default=0.0),
+    ParamSpec("input.payload_source", str, "where the payload comes from: its topic, or fixed at "
+              "input.payload_fixed_t (a truck without a payload system)", default="topic", choices=INPUT_SOURCES),
+    _f("input.payload_fixed_t", "the payload when input.payload_source is fixed", "t", 0.0, 10000.0, default=0.0),
     ParamSpec("input.speed_kind", str, "what 'speed' measures: ground (GPS, odometry: the truck's speed over "
               "the road) or wheel (a driven-wheel speed omega r, which exceeds the ground speed by the slip)",
               default="ground", choices=SPEED_KINDS),

@@ -9,8 +9,8 @@ order, counters in ``estimator.COUNT_FIELDS`` order: the indices below are looke
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -137,6 +137,7 @@ class StatusFacts:
     settings: MonitorSettings
     power_max_w: float  # the truck's rated driving power
     scan_start_mps: float  # the safe-speed scan's first speed: SCAN_START_SPEED_MPS, or the top speed if lower
+    fixed_inputs: Mapping[str, str] = field(default_factory=dict)  # input fixed by a parameter -> what it says
 
 
 @dataclass(slots=True)

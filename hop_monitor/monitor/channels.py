@@ -97,10 +97,23 @@ class InputChannel:
     to_si: Callable[[float, str], float] | None = None  # (reading, unit) -> SI; None: already SI
     qos: QosKind = QosKind.SENSOR
     required: bool = True  # every cycle needs a fresh sample of it
+    fixed_param: str | None = None  # the parameter giving its value when ``input.<name>_source`` is fixed
+    fixed_to_si: Callable[[float], float] = float  # that parameter's value -> SI
 
     @property
     def topic(self) -> str:
         return self.name
+
+    @property
+    def source_param(self) -> str:
+        return f"input.{self.name}_source"
+
+    def fixed_si(self, params: Mapping[str, Any]) -> float | None:
+        """The input's fixed value in SI when the parameters fix it (``input.<name>_source: fixed``), else None:
+        then it is read from its topic."""
+        if self.fixed_param is None or params.get(self.source_param, "topic") != "fixed":
+            return None
+        return self.fixed_to_si(float(params[self.fixed_param]))
 
     def form(self, params: Mapping[str, Any]) -> MessageForm:
         """The message form the parameters select."""
@@ -130,11 +143,13 @@ INPUTS: tuple[InputChannel, ...] = (
     InputChannel("speed", "longitudinal speed, m/s",
                  (FLOAT64, MessageForm("odometry", "nav_msgs/msg/Odometry", "twist.twist.linear.x", stamped=True),
                   MessageForm("twist_stamped", "geometry_msgs/msg/TwistStamped", "twist.linear.x", stamped=True)),
-                 SPEED, type_param="input.speed_type"),
+                 SPEED, type_param="input.speed_type", fixed_param="input.speed_fixed_mps"),
     InputChannel("grade", "road grade, rad (positive uphill)", (FLOAT64,), GRADE,
-                 unit_param="input.grade_unit", to_si=grade_to_rad),
+                 unit_param="input.grade_unit", to_si=grade_to_rad, fixed_param="input.grade_fixed_percent",
+                 fixed_to_si=lambda percent: grade_to_rad(percent, "percent")),
     InputChannel("payload", "payload mass, kg", (FLOAT64,), PAYLOAD,
-                 unit_param="input.payload_unit", to_si=payload_to_kg),
+                 unit_param="input.payload_unit", to_si=payload_to_kg, fixed_param="input.payload_fixed_t",
+                 fixed_to_si=lambda tonnes: payload_to_kg(tonnes, "tonnes")),
 )
 INPUT_NAMES: tuple[str, ...] = tuple(ch.name for ch in INPUTS)
 

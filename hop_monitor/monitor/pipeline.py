@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model.margins import cycle_margins, robust_worst_zeta, vehicle_rows
 from ..model.operating_point import Feasibility
-from ..model.params import MAX_PAYLOAD_FRACTION, SCAN_START_SPEED_MPS
+from ..model.params import MAX_PAYLOAD_FRACTION, SCAN_START_SPEED_MPS, spec
 from ..model.routh import cos_table
 from ..model.stability import DiagnosticLevel, StabilityClass, finish, prepare
 from ..model.truck import TruckDescription, VehicleParams
@@ -74,6 +74,7 @@ class Monitor:
         self._labeller = ModeLabeller(truck)
         self._pivot = np.full(1, -1, dtype=np.int64)  # robust set's least-damped member, cycle to cycle
         self._build_uncertainty()
+        self._fix_inputs()
         self._facts = self._status_facts()
         self._warm_up()
 
@@ -96,11 +97,29 @@ class Monitor:
         h.enter_cycles, h.exit_cycles, h.hysteresis = (self.settings.enter_cycles, self.settings.exit_cycles,
                                                        self.settings.hysteresis)
         self._build_uncertainty()
+        self._fix_inputs()
         self._facts = self._status_facts()
 
+    def _fix_inputs(self) -> None:
+        """The inputs fixed by a parameter (``input.<name>_source: fixed``): (index, SI value) each."""
+        params = self.settings.as_params()
+        self._fixed = tuple((i, v) for i, ch in enumerate(INPUT_CHANNELS)
+                            if (v := ch.fixed_si(params)) is not None)
+
+    @property
+    def fixed_inputs(self) -> frozenset[str]:
+        """Names of the inputs fixed by a parameter: the node does not subscribe them, the replay does not read them."""
+        return frozenset(INPUT_CHANNELS[i].name for i, _ in self._fixed)
+
     def _status_facts(self) -> StatusFacts:
-        """What the wording quotes: the settings, the rated power, the safe-speed scan's first speed."""
-        return StatusFacts(self.settings, self.truck.power_max_w, float(self._scan[0]))
+        """What the wording quotes: the settings, the rated power, the safe-speed scan's first speed, the fixed inputs."""
+        params = self.settings.as_params()
+        fixed = {}
+        for i, _ in self._fixed:
+            ch = INPUT_CHANNELS[i]
+            fixed[ch.name] = (f"fixed at {params[ch.fixed_param]:g} {spec(ch.fixed_param).unit} ({ch.fixed_param}; "
+                              f"{ch.source_param}: fixed)")
+        return StatusFacts(self.settings, self.truck.power_max_w, float(self._scan[0]), fixed)
 
     def _build_uncertainty(self) -> None:
         """The robust-margin set (``model.uncertainty.UncertaintySet``: levels^5 combinations of multipliers
@@ -198,6 +217,9 @@ class Monitor:
         """Fresh inputs -> the operating point to evaluate, or why there is none (STALE, standstill),
         for a batch of cycles in time order."""
         s = self.settings
+        for i, value in self._fixed:  # a fixed input is always fresh, at its value, not changing
+            smp[:, i, :] = (value, 0.0, 0.0, 0.0, 0.0)
+            have[:, i] = True
         self.cycles += now.size
         # a cycle needs a fresh sample of every required input (channels.InputChannel.required)
         fresh = np.all((have & (smp[..., SAMPLE_AGE_S] <= s.input_timeout_s)) | ~_REQUIRED, axis=1)

@@ -52,6 +52,17 @@ class MonitorSettings:
     uncertainty_levels: int = _param("monitor.uncertainty_levels")
     estimator_backend: str = _param("estimator.backend")  # filterpy (the node's default) or compiled
     speed_kind: str = _param("input.speed_kind")  # the speed input is a ground or a wheel-based speed
+    # an input fixed by a parameter instead of read from its topic (channels.InputChannel.fixed_si)
+    speed_source: str = _param("input.speed_source")
+    speed_fixed_mps: float = _param("input.speed_fixed_mps")
+    grade_source: str = _param("input.grade_source")
+    grade_fixed_percent: float = _param("input.grade_fixed_percent")
+    payload_source: str = _param("input.payload_source")
+    payload_fixed_t: float = _param("input.payload_fixed_t")
+
+    def as_params(self) -> dict[str, Any]:
+        """Parameter name -> value, for every field (the inverse of ``from_params``)."""
+        return {param: getattr(self, name) for param, name in self.param_names().items()}
 
     @classmethod
     def param_names(cls) -> dict[str, str]:

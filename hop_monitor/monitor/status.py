@@ -129,9 +129,12 @@ class ModeLabeller:
 
 
 # ---------------------------------------------------------------- inputs
-def input_statuses(readings: InputReadings, cycle: int, input_timeout_s: float) -> tuple[InputStatus, ...]:
+def input_statuses(readings: InputReadings, cycle: int, input_timeout_s: float,
+                   fixed: Mapping[str, str] | None = None) -> tuple[InputStatus, ...]:
     """One status per input at cycle ``cycle`` of a batch: STALE (never received, or older than the
-    timeout; saying so when samples arrive but are all refused), WARN when many were rejected lately, OK."""
+    timeout; saying so when samples arrive but are all refused), WARN when many were rejected lately, OK;
+    an input fixed by a parameter (``fixed``: name -> what it says) is OK and says so."""
+    fixed = fixed or {}
     smp, have, counts = readings.samples[cycle], readings.have[cycle], readings.counts[cycle]
     # counter increments: over the last REJECT_WINDOW_S, over the last input timeout
     recent, arriving = readings.recent[cycle], readings.arriving[cycle]
@@ -150,7 +153,9 @@ def input_statuses(readings: InputReadings, cycle: int, input_timeout_s: float) 
         refused = [f"{int(x)} {r}" for r, x in zip(REJECT_REASONS, arriving[i][COUNT_REJECTED]) if x]
         why = (f"stale: samples arriving but rejected ({', '.join(refused)} in the last "
                f"{input_timeout_s:g} s); ") if refused else ""
-        if not have[i]:
+        if name in fixed:
+            out.append(InputStatus(name, DiagnosticLevel.OK, fixed[name], {**values, "fixed": "true"}))
+        elif not have[i]:
             out.append(InputStatus(name, DiagnosticLevel.STALE,
                                    f"{why}none accepted yet" if why else "never received", values))
         elif age > input_timeout_s:
@@ -242,7 +247,7 @@ def verdict_message(r: "CycleResult", modes: tuple[Mode, ...], flags: Feasibilit
 def no_verdict_text(r: "CycleResult", ctx: CycleContext) -> StatusText:
     """A cycle the model did not run on: stale inputs, a standstill, or a failed eigen-solve
     (``ctx.evaluation`` an ``EvaluationFailure``)."""
-    inputs = input_statuses(ctx.readings, ctx.cycle, ctx.facts.settings.input_timeout_s)
+    inputs = input_statuses(ctx.readings, ctx.cycle, ctx.facts.settings.input_timeout_s, ctx.facts.fixed_inputs)
     kind = ctx.decisions.kind[ctx.cycle]
     opv: dict[str, str] = {}
     if kind == CycleKind.STALE:
@@ -264,7 +269,7 @@ def infeasible_text(r: "CycleResult", ctx: CycleContext) -> StatusText:
     """A cycle the model ran on but does not apply to (standstill, wheel lift, ...; non-finite numbers)."""
     ev, k = ctx.evaluation, ctx.row
     flags = Feasibility(ev.flags[k])
-    inputs = input_statuses(ctx.readings, ctx.cycle, ctx.facts.settings.input_timeout_s)
+    inputs = input_statuses(ctx.readings, ctx.cycle, ctx.facts.settings.input_timeout_s, ctx.facts.fixed_inputs)
     if flags & Feasibility.INVALID_INPUT:
         message = "ERROR: non-finite model matrices or eigenvalues; verdict withheld"
     elif flags & Feasibility.BELOW_MIN_SPEED:
@@ -281,7 +286,7 @@ def verdict_text(r: "CycleResult", ctx: CycleContext) -> StatusText:
     ev, k, s = ctx.evaluation, ctx.row, ctx.facts.settings
     flags = Feasibility(ev.flags[k])
     v = ev.verdict
-    inputs = input_statuses(ctx.readings, ctx.cycle, s.input_timeout_s)
+    inputs = input_statuses(ctx.readings, ctx.cycle, s.input_timeout_s, ctx.facts.fixed_inputs)
     message = verdict_message(r, r.modes, flags, float(v.op.power_w[k]), ctx.facts)
     values = {"margin": _fmt(r.margin), "robust_margin": _fmt(r.robust_margin), "zeta_min": _fmt(r.zeta_min),
               "zeta_sm": _fmt(s.zeta_sm), "raw_class": r.raw_class.name, "frequency_hz": _fmt(r.frequency_hz),
