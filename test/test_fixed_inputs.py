@@ -76,5 +76,44 @@ def test_a_fixed_input_is_always_fresh_and_a_read_one_still_goes_stale():
 
 def test_every_input_fixed_is_refused(tmp_path):
     everything = {f"input.{n}_source": "fixed" for n in ("speed", "grade", "payload")}
-    with pytest.raises(ConfigError, match="every input is fixed"):
+    with pytest.raises(ConfigError, match="no input is read from its topic"):
         replay(BAGS / "steep_loaded_descent", overrides=everything)
+
+
+# ---------------------------------------------------------------- the grade from the IMU
+def test_imu_grade_corrects_the_apparent_tilt_for_the_acceleration():
+    """f_x = g sin(beta) + dV/dt (monitor/imu_grade.py): a truck accelerating at 1 m/s^2 on a 10 % climb reads an
+    apparent tilt of ~16 %; the grade is the 10 %."""
+    from hop_monitor.model.truck import GRAVITY_MPS2
+    from hop_monitor.monitor import ImuGrade
+    beta, accel = math.atan(0.10), 1.0
+    est = ImuGrade()
+    out = []
+    for k in range(300):  # 3 s at 100 Hz; speed at 50 Hz
+        t = 0.01 * k
+        if k % 2 == 0:
+            est.feed_speed(t, 5.0 + accel * t)
+        g = est.feed_imu(t, [GRAVITY_MPS2 * math.sin(beta) + accel, 0.0, GRAVITY_MPS2 * math.cos(beta)])
+        if g is not None:
+            out.append(g)
+    assert len(out) == 5 and all(abs(math.tan(g.grade_rad) - 0.10) < 1e-9 for g in out)
+    apparent = math.atan((GRAVITY_MPS2 * math.sin(beta) + accel) / (GRAVITY_MPS2 * math.cos(beta)))
+    assert math.tan(apparent) > 0.155  # what an uncorrected tilt would say
+
+
+def test_a_bag_without_grade_replays_with_the_grade_from_its_imu(tmp_path):
+    bag = _without("/grade", BAGS / "steep_loaded_descent", tmp_path / "no_grade")
+    with pytest.raises(BagError, match="missing topic /grade"):
+        replay(bag)
+    res = replay(bag, overrides={"input.grade_source": "imu"})
+    ref = replay(BAGS / "steep_loaded_descent")
+    g, g_ref = (np.array([r.grade_rad for r in x.results]) for x in (res, ref))
+    both = np.isfinite(g) & np.isfinite(g_ref)
+    assert both.mean() > 0.95
+    err = np.abs(np.tan(g[both]) - np.tan(g_ref[both])) * 100  # percent grade
+    assert err.mean() < 1.5 and np.percentile(err, 95) < 3.5, (err.mean(), np.percentile(err, 95))
+    assert np.mean([a.verdict == b.verdict for a, b in zip(res.results, ref.results)]) > 0.95
+    assert int(res.results[-1].inputs[1].level) == 0 and res.info["topics"]["grade"] == "/imu (imu)"
+    no_imu = _without("/imu", BAGS / "steep_loaded_descent", tmp_path / "no_imu")
+    with pytest.raises(BagError, match="input.grade_source is imu but the bag has no messages on /imu"):
+        replay(no_imu, overrides={"input.grade_source": "imu"})

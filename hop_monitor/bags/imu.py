@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BagError
-from ..monitor import IMU_INPUT
+from ..monitor import IMU_INPUT, INPUT_NAMES, ImuGrade
+from .inputs import InputMessages
 from .storage import open_reader
 
-__all__ = ["ImuMessages", "read_imu", "decode_imu", "IMU_TOPIC"]
+__all__ = ["ImuMessages", "read_imu", "decode_imu", "with_imu_grade", "IMU_TOPIC"]
 
 IMU_TOPIC = "/" + IMU_INPUT.topic  # in a bag of a monitor in the root namespace
 
@@ -98,3 +99,42 @@ def read_imu(path: str | Path, topic: str = IMU_TOPIC) -> ImuMessages | None:
     stamp = np.where(stamp > 0.0, stamp, receive * 1e-9)
     order = np.argsort(receive, kind="stable")
     return ImuMessages(topic, receive[order], stamp[order], accel[order], gyro[order], quat[order])
+
+
+def with_imu_grade(msgs: InputMessages, imu: ImuMessages, mount_rotation_xyzw) -> InputMessages:
+    """``msgs`` with the grade samples ``monitor.ImuGrade`` forms from the IMU and the speed readings
+    (``input.grade_source: imu``), merged in receive order as the node receives them (speed before IMU at equal
+    times). A derived sample has connection -1 and no raw bytes: the results bag records no message for it."""
+    from scipy.spatial.transform import Rotation
+    speed_i, grade_i = INPUT_NAMES.index("speed"), INPUT_NAMES.index("grade")
+    fx = Rotation.from_quat(mount_rotation_xyzw).apply(imu.accel_mps2)[:, 0]
+    est = ImuGrade(mount_rotation_xyzw)
+    is_speed = msgs.which == speed_i
+    sp_recv, sp_stamp = msgs.receive_ns[is_speed], msgs.stamp_s[is_speed]
+    sp_stamp = np.where(np.isnan(sp_stamp), sp_recv * 1e-9, sp_stamp)
+    sp_value = msgs.value_si[is_speed]
+    # every speed reading and IMU sample in receive order (speed first at a tie)
+    recv = np.concatenate([sp_recv, imu.receive_ns])
+    kind = np.concatenate([np.zeros(sp_recv.size, np.int8), np.ones(len(imu), np.int8)])
+    order = np.lexsort((kind, recv))
+    n_sp = sp_recv.size
+    out_recv, out_stamp, out_value = [], [], []
+    for k in order.tolist():
+        if k < n_sp:
+            est.feed_speed(float(sp_stamp[k]), float(sp_value[k]))
+        else:
+            j = k - n_sp
+            g = est.feed_forward_force(float(imu.stamp_s[j]), float(fx[j]))
+            if g is not None:
+                out_recv.append(int(imu.receive_ns[j]))
+                out_stamp.append(g.stamp_s)
+                out_value.append(g.grade_rad)
+    n = len(out_recv)
+    receive = np.concatenate([msgs.receive_ns, np.array(out_recv, dtype=np.int64)])
+    by_time = np.argsort(receive, kind="stable")
+    cat = lambda a, b: np.concatenate([a, b])[by_time]  # noqa: E731
+    raw = msgs.raw + [b""] * n
+    return InputMessages(cat(msgs.which, np.full(n, grade_i, dtype=np.int64)), receive[by_time],
+                         cat(msgs.stamp_s, np.array(out_stamp)), cat(msgs.value_si, np.array(out_value)),
+                         cat(msgs.connection, np.full(n, -1, dtype=np.int64)), msgs.topics,
+                         [raw[i] for i in by_time.tolist()])

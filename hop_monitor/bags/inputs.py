@@ -139,10 +139,10 @@ def _read_inputs(path: Path, params: Mapping[str, Any], topics: Mapping[str, str
             raise BagError(f"{path}: bag is empty (no messages)")
         by_topic = {c.topic: c for c in reader.connections}
         conns = {}  # connection id -> (input, connection)
-        read = [ch for ch in INPUTS if ch.fixed_si(params) is None]  # a fixed input is not read (input.*_source)
+        read = [ch for ch in INPUTS if ch.from_topic(params)]  # fixed, or from the IMU: not read (input.*_source)
         if not read:
-            raise ConfigError("every input is fixed by a parameter (input.*_source: fixed): nothing in the bag to "
-                              "replay; read at least one from its topic")
+            raise ConfigError("no input is read from its topic (input.*_source): nothing in the bag to replay; "
+                              "read at least one from its topic")
         for ch in read:
             topic, want = topics[ch.name], forms[ch.name].msgtype
             conn = by_topic.get(topic)

@@ -138,7 +138,8 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
                 progress("results_bag", i + 1, n)
             t_ns = int(round(r.time_s * 1e9))
             while k < n_in and msgs.receive_ns[k] <= t_ns:
-                w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
+                if msgs.connection[k] >= 0:  # -1: a sample derived in the replay (the grade from the IMU)
+                    w.write(inputs[msgs.connection[k]], int(msgs.receive_ns[k]), msgs.raw[k])
                 k += 1
             while j < n_obs and res.observed[j].time_s <= r.time_s:  # the IMU timer's outputs, at their updates
                 o, o_ns = res.observed[j], int(round(res.observed[j].time_s * 1e9))

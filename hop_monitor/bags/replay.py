@@ -14,12 +14,12 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import BagError, ConfigError
 from ..model.stability import StabilityClass
 from ..model.truck import TruckDescription, load_truck
 from ..monitor import (BACKENDS, OBSERVED_LABELS, CycleResult, ImuTracker, Monitor, MonitorSettings, ObservedModes, ObserveSettings,
                        observe_recording)
-from .imu import IMU_TOPIC, read_imu
+from .imu import IMU_TOPIC, read_imu, with_imu_grade
 from .inputs import InputMessages, gc_paused, read_inputs
 
 __all__ = ["ReplayResult", "replay", "series", "summarize", "summarize_observed"]
@@ -63,6 +63,14 @@ def replay(path: str | Path, *, config: str | Path | None = None, overrides: Map
 
 def _replay(path, truck, params, settings, topics, progress, imu_topic) -> ReplayResult:
     msgs, info = read_inputs(path, params, topics)
+    grade_from_imu = params["input.grade_source"] == "imu"
+    imu = read_imu(path, imu_topic) if (params["observe.enabled"] or grade_from_imu) else None
+    if grade_from_imu:
+        if imu is None or not len(imu):
+            raise BagError(f"{path}: input.grade_source is imu but the bag has no messages on {imu_topic} "
+                           f"(see --imu-topic)")
+        msgs = with_imu_grade(msgs, imu, ObserveSettings.from_params(params).mount_rotation_xyzw)
+        info["topics"] = {**info["topics"], "grade": f"{imu.topic} (imu)"}
     mon = Monitor(truck, settings)
     period_ns = int(round(1e9 / params["monitor.rate_hz"]))
     t0 = int(msgs.receive_ns[0])
@@ -75,8 +83,7 @@ def _replay(path, truck, params, settings, topics, progress, imu_topic) -> Repla
     info["cycles"] = n_cycles
     info["rate_hz"] = params["monitor.rate_hz"]
     observed: list[ObservedModes] = []
-    imu = read_imu(path, imu_topic) if params["observe.enabled"] else None
-    if imu is not None and len(imu) and results:
+    if params["observe.enabled"] and imu is not None and len(imu) and results:
         tracker = ImuTracker(ObserveSettings.from_params(params))
         period = params["observe.update_period_s"]
         t_first, t_last = results[0].time_s, results[-1].time_s

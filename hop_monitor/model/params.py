@@ -173,6 +173,7 @@ MONITOR_PARAMS: tuple[ParamSpec, ...] = (
 # The choices of two settings that code elsewhere switches on (operating_point, estimator, cli), declared here.
 SPEED_KINDS = ("ground", "wheel")  # input.speed_kind / a grid's model.speed_kind (docs/model.md §7.12)
 INPUT_SOURCES = ("topic", "fixed")  # input.*_source: an input read from its topic, or fixed by a parameter
+GRADE_SOURCES = INPUT_SOURCES + ("imu",)  # the grade may also come from the IMU (monitor.imu_grade)
 ESTIMATOR_BACKENDS = ("filterpy", "compiled")  # estimator.backend (estimator.BACKENDS implements them)
 
 # How inputs are read (node and replay alike).
@@ -187,8 +188,9 @@ INPUT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("input.speed_source", str, "where the speed comes from: its topic, or fixed at input.speed_fixed_mps",
               default="topic", choices=INPUT_SOURCES),
     _f("input.speed_fixed_mps", "the speed when input.speed_source is fixed", "m/s", 0.0, 60.0, default=0.0),
-    ParamSpec("input.grade_source", str, "where the grade comes from: its topic, or fixed at "
-              "input.grade_fixed_percent (e.g. a level test track)", default="topic", choices=INPUT_SOURCES),
+    ParamSpec("input.grade_source", str, "where the grade comes from: its topic, fixed at input.grade_fixed_percent "
+              "(e.g. a level test track), or imu: the IMU's longitudinal specific force corrected for dV/dt",
+              default="topic", choices=GRADE_SOURCES),
     _f("input.grade_fixed_percent", "the grade when input.grade_source is fixed, positive uphill", "%", -100.0, 100.0,
        default=0.0),
     ParamSpec("input.payload_source", str, "where the payload comes from: its topic, or fixed at "

@@ -9,6 +9,7 @@
 ``status``      the wording: messages, key-values, input statuses, mode labels, /diagnostics statuses
 ``result``      ``CycleResult``: what one cycle publishes, its text built on first use
 ``pipeline``    the cycle: fresh inputs -> operating point -> model -> hysteresis -> ``CycleResult``
+``imu_grade``   the road grade from the IMU's longitudinal specific force, corrected for dV/dt
 ``observed``    the IMU window, its observed modes (SSI, envelope) and the hop / calibration rules, off the cycle
 
 Other layers import the monitor from here (``from hop_monitor.monitor import Monitor``): the names
@@ -22,6 +23,7 @@ from .channels import (INPUT_NAMES, INPUTS, MODE_FIELDS, OUTPUTS, QOS_POLICIES, 
                        IMU_INPUT, STREAMS, StreamChannel, input_channel, output_channel)
 from .estimator import BACKENDS, FilterConfig, make_filter
 from .hysteresis import Hysteresis
+from .imu_grade import GradeSample, ImuGrade
 from .observed import (OBSERVED_FIELDS, OBSERVED_LABELS, ImuTracker, ObservedModeRow, ObservedModes, ObservedState,
                        ObserveSettings, observe_recording, predicted_modes)
 from .pipeline import Monitor
@@ -43,7 +45,8 @@ __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "R
            # the wording, usable on its own
            "ModeLabeller", "StatusText", "label_modes", "input_statuses", "verdict_message", "verdict_text",
            "infeasible_text", "no_verdict_text",
-           # the observed modes (the IMU)
+           # the observed modes (the IMU), and the grade from it
+           "GradeSample", "ImuGrade",
            "OBSERVED_FIELDS", "OBSERVED_LABELS", "ImuTracker", "ObservedModeRow", "ObservedModes", "ObservedState",
            "ObserveSettings", "observe_recording", "predicted_modes", "observed_status",
            # the typed batch records

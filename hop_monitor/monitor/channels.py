@@ -108,6 +108,10 @@ class InputChannel:
     def source_param(self) -> str:
         return f"input.{self.name}_source"
 
+    def from_topic(self, params: Mapping[str, Any]) -> bool:
+        """Whether the input is read from its topic (``input.<name>_source: topic``, the default)."""
+        return params.get(self.source_param, "topic") == "topic"
+
     def fixed_si(self, params: Mapping[str, Any]) -> float | None:
         """The input's fixed value in SI when the parameters fix it (``input.<name>_source: fixed``), else None:
         then it is read from its topic."""
