@@ -3,16 +3,28 @@
 A scenario is a piecewise-linear truth profile (speed m/s, grade %, payload t)
 plus a sensor model (noise, outliers, dropouts). The demo publishes it live;
 ``synth`` writes it to a bag; tests use the truth to check the estimator.
+
+``scenario_imu``: what the scenario's truck's frame IMU measures along the same truth (``sim.drive``: the
+3-DOF model at each instant's operating point on an ISO 8608 road of the scenario's class, 100 Hz), from a
+random stream of its own, so the telemetry of a seed is the same with or without the IMU.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Telemetry", "SCENARIOS", "generate", "describe"]
+if TYPE_CHECKING:
+    from ..model.truck import TruckDescription
+    from ..sim import DriveImu
+
+__all__ = ["Telemetry", "Truth", "SCENARIOS", "generate", "truth", "describe", "scenario_truck", "scenario_imu",
+           "IMU_STREAM"]
+
+IMU_STREAM = 14  # the IMU's seed is SeedSequence([seed, IMU_STREAM]); the telemetry's is default_rng(seed)
 
 # (t_s, speed_mps, grade_percent, payload_t) keyframes; linear in between.
 _HAUL = [
@@ -44,6 +56,7 @@ class _Spec:
     outlier_rate: float = 0.0
     dropouts: tuple[tuple[str, float, float], ...] = ()  # (input, start_s, end_s)
     overrides: tuple[tuple[str, float], ...] = ()  # truck params the scenario is meant for
+    road_class: str = "C"  # ISO 8608 class of the road the IMU's truck drives on (sim.drive)
 
 
 SCENARIOS: dict[str, _Spec] = {
@@ -84,6 +97,27 @@ class Telemetry:
         return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) else 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class Truth:
+    """A scenario's truth profile on a time grid: what the truck does (no sensor model)."""
+
+    t_s: NDArray[np.float64]
+    speed_mps: NDArray[np.float64]
+    grade_percent: NDArray[np.float64]
+    payload_t: NDArray[np.float64]
+
+
+def truth(name: str, t_s: NDArray[np.float64], *, repeat: bool = False) -> Truth:
+    """Scenario ``name``'s keyframes, linear in between, at ``t_s``; ``repeat``: the profile back to back
+    (t modulo its period), as ``generate`` does beyond one period."""
+    if name not in SCENARIOS:
+        raise KeyError(f"unknown scenario '{name}' (known: {', '.join(SCENARIOS)})")
+    kf = np.array(SCENARIOS[name].keyframes, dtype=np.float64)
+    tp = np.mod(t_s, kf[-1, 0]) if repeat else t_s
+    return Truth(t_s, np.interp(tp, kf[:, 0], kf[:, 1]), np.interp(tp, kf[:, 0], kf[:, 2]),
+                 np.interp(tp, kf[:, 0], kf[:, 3]))
+
+
 def describe() -> dict[str, str]:
     return {k: v.description for k, v in SCENARIOS.items()}
 
@@ -99,9 +133,8 @@ def generate(name: str, *, rate_hz: float = 20.0, seed: int = 0, duration_s: flo
     total = duration_s if duration_s is not None else period * loops
     t = np.arange(0.0, total + 1e-9, 1.0 / rate_hz)
     tp = np.mod(t, period) if total > period else t
-    speed = np.interp(tp, kf[:, 0], kf[:, 1])
-    grade = np.interp(tp, kf[:, 0], kf[:, 2])
-    payload = np.interp(tp, kf[:, 0], kf[:, 3])
+    tr = truth(name, t, repeat=total > period)
+    speed, grade, payload = tr.speed_mps, tr.grade_percent, tr.payload_t
     rng = np.random.default_rng(seed)
     sv, sg, sp = spec.noise
     meas = {"speed": np.maximum(speed + rng.normal(0, sv, t.size), 0.0),
@@ -119,3 +152,36 @@ def generate(name: str, *, rate_hz: float = 20.0, seed: int = 0, duration_s: flo
     for key, start, end in spec.dropouts:
         sent[key][(tp >= start) & (tp < end)] = False
     return Telemetry(name, t, speed, grade, payload, meas, sent, dict(spec.overrides))
+
+
+def scenario_truck(name: str) -> "TruckDescription":
+    """The truck a scenario is meant for: config/reference_truck.yaml with the scenario's overrides (the
+    ``unstable`` scenario's are config/worn_tyres_truck.yaml's truck)."""
+    from ..model.truck import load_truck
+    if name not in SCENARIOS:
+        raise KeyError(f"unknown scenario '{name}' (known: {', '.join(SCENARIOS)})")
+    return load_truck(None, dict(SCENARIOS[name].overrides))[0]
+
+
+def scenario_imu(name: str, *, seed: int = 0, duration_s: float | None = None, loops: int = 1,
+                 rate_hz: float | None = None) -> "DriveImu":
+    """The frame IMU of scenario ``name``'s truck along its truth (``generate``'s span: ``duration_s`` or
+    ``loops`` periods) at ``rate_hz`` (default ``sim.IMU_RATE_HZ``, 100 Hz), on an ISO 8608 road of the
+    scenario's class; seeded by ``seed`` through a stream of its own (``IMU_STREAM``)."""
+    from ..model.operating_point import grade_percent_to_rad
+    from ..model.stability import ModelOptions
+    from ..model.truck import load_truck
+    from ..sim import IMU_RATE_HZ, DriveSettings, DriveTruth, drive_imu
+    if name not in SCENARIOS:
+        raise KeyError(f"unknown scenario '{name}' (known: {', '.join(SCENARIOS)})")
+    spec = SCENARIOS[name]
+    rate = IMU_RATE_HZ if rate_hz is None else float(rate_hz)
+    truck, params = load_truck(None, dict(spec.overrides))
+    period = float(spec.keyframes[-1][0])
+    total = duration_s if duration_s is not None else period * loops
+    t = np.arange(int(np.floor(total * rate + 1e-9)) + 1) / rate
+    tr = truth(name, t, repeat=total > period)
+    return drive_imu(truck, DriveTruth(t, tr.speed_mps, grade_percent_to_rad(tr.grade_percent), tr.payload_t * 1000.0),
+                     DriveSettings(road_class=spec.road_class, rate_hz=rate),
+                     seed=np.random.SeedSequence([int(seed), IMU_STREAM]),
+                     options=ModelOptions.from_params(params, power_limit_infeasible=False))

@@ -23,8 +23,10 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from ..bags import generate
+from ..bags.messages import IMU_FRAME_ID, ImuCovariances, ImuFields, imu as imu_cdr
+from ..bags.scenarios import scenario_imu
 from ..errors import HopMonitorError
-from ..monitor import INPUTS, OUTPUTS, format_number as _fmt, output_channel
+from ..monitor import IMU_INPUT, INPUTS, OUTPUTS, format_number as _fmt, output_channel
 from .messages import float64, message_class
 from .qos import qos_profile
 
@@ -75,10 +77,12 @@ def time_msg(t_s: float) -> Time:
 
 class TelemetryPublisher(Node):
     """Publishes /clock and a scenario's inputs (speed m/s, grade %, payload t: each input's default units)
-    in each input's default message form, std_msgs/Float64."""
+    in each input's default message form, std_msgs/Float64, and (``imu``) the scenario truck's frame IMU
+    (``bags.scenarios.scenario_imu``, the same series ``synth`` writes, stamped with sim time) as
+    sensor_msgs/Imu on ``monitor.IMU_INPUT``'s topic. Beyond one period (``loops``) the IMU's period repeats."""
 
     def __init__(self, scenario: str = "haul_cycle", seed: int = 0, loops: int = 1, rate_hz: float = 20.0,
-                 **kw) -> None:
+                 imu: bool = True, **kw) -> None:
         super().__init__("hop_monitor_telemetry", **kw)
         self.tel = generate(scenario, seed=seed, loops=loops, rate_hz=rate_hz)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
@@ -87,10 +91,29 @@ class TelemetryPublisher(Node):
                      for ch in INPUTS}
         self.index = 0
         self.t0 = 1000.0  # sim time at scenario start (non-zero: 0 means "unset" in ROS)
+        self.imu = scenario_imu(scenario, seed=seed) if imu else None  # one period (IMU_STREAM: its own stream)
+        self.imu_pub = None
+        self.imu_index = 0
+        if self.imu is not None:
+            from sensor_msgs.msg import Imu
+            assert IMU_INPUT.msgtype == "sensor_msgs/msg/Imu", "the IMU is published as sensor_msgs/Imu"
+            self.imu_pub = self.create_publisher(Imu, IMU_INPUT.topic, qos_profile(IMU_INPUT.qos))
+            d = self.imu
+            self._imu_cov = ImuCovariances.diagonal(d.orientation_variance_rad2, d.gyro_variance_rad2_s2,
+                                                    d.accel_variance_mps2_sq)
+            self._imu_series = (d.imu.orientation_xyzw, d.imu.gyro_rad_s, d.imu.accel_mps2)
+            self._imu_period_samples = d.imu.t_s.size - 1  # the lap's last sample is the next lap's first
+            self._imu_rate_hz = (d.imu.t_s.size - 1) / float(d.imu.t_s[-1] - d.imu.t_s[0])
+            self._imu_count = int(round(self.tel.duration_s * self._imu_rate_hz)) + 1
 
     @property
     def done(self) -> bool:
         return self.index >= len(self.tel.t_s)
+
+    def rewind(self) -> None:
+        """Start the scenario over (after the samples published while waiting for subscribers)."""
+        self.index = 0
+        self.imu_index = 0
 
     def advance_to(self, t_scenario: float) -> None:
         """Publish the clock at ``t_scenario`` and every sample up to it."""
@@ -102,6 +125,15 @@ class TelemetryPublisher(Node):
                 if tel.sent[key][i]:
                     pub.publish(float64(float(tel.meas[key][i])))
             self.index += 1
+        if self.imu is not None:
+            q, w, a = self._imu_series
+            while self.imu_index < self._imu_count and self.imu_index / self._imu_rate_hz <= t_scenario:
+                j = self.imu_index
+                i = j if j <= self._imu_period_samples else j % self._imu_period_samples
+                fields = ImuFields(q[i], w[i], a[i], self._imu_cov, IMU_FRAME_ID)
+                stamp_ns = int(round((self.t0 + j / self._imu_rate_hz) * 1e9))
+                self.imu_pub.publish(imu_cdr(fields, stamp_ns))  # already CDR: published as-is
+                self.imu_index += 1
 
 
 class _Echo(Node):

@@ -2,11 +2,13 @@
 
 These are the stand-ins for ``ros2 bag play --clock`` and ``ros2 bag record`` (no ros2 CLI here).
 Messages stay serialized end to end: rosbags CDR bytes are published and received as-is. What is
-recorded, with which type and QoS, comes from the registry (``monitor.INPUTS``, ``monitor.OUTPUTS``).
+recorded, with which type and QoS, comes from the registry (``monitor.INPUTS``, ``monitor.IMU_INPUT``,
+``monitor.OUTPUTS``); a bag's /imu (sensor_msgs/Imu) plays with the sensor QoS it was recorded with.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
 import signal
 import sys
@@ -22,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from ..bags import TYPESTORE, WRITTEN_BY, discard_partial, open_reader, open_writer, prepare_output, rosbags_qos
 from ..errors import BagError
 from ..model.params import NODE_NAME
-from ..monitor import INPUTS, OUTPUTS, QosKind, output_channel
+from ..monitor import IMU_INPUT, INPUTS, OUTPUTS, STREAMS, QosKind, output_channel
 from .demo import TelemetryPublisher, ensure_local_discovery, spawn_node, stop_node, time_msg
 from .messages import message_class
 from .qos import kind_of_offered, qos_profile
@@ -41,20 +43,27 @@ class RecordTopic:
 
 def record_topics(namespace: str = "") -> tuple[RecordTopic, ...]:
     """Every input and output of a hop_monitor node in ``namespace`` ("" or "truck7"), as it publishes
-    or subscribes them: NS/<input>, NS/hop_monitor/<output>, absolute outputs (/diagnostics) as they are.
-    An input is recorded in its default (first) message form."""
+    or subscribes them: NS/<input>, NS/imu (``monitor.IMU_INPUT``), NS/hop_monitor/<output>, absolute outputs
+    (/diagnostics) as they are. An input is recorded in its default (first) message form."""
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
     return (tuple(RecordTopic(f"{ns}/{ch.topic}", ch.forms[0].msgtype, ch.qos) for ch in INPUTS)
+            + (RecordTopic(f"{ns}/{IMU_INPUT.topic}", IMU_INPUT.msgtype, IMU_INPUT.qos),)
             + tuple(RecordTopic(ch.resolved(f"{ns}/{NODE_NAME}"), ch.msgtype, ch.qos) for ch in OUTPUTS))
 
 
 DEFAULT_RECORD: tuple[RecordTopic, ...] = record_topics()  # a node in the root namespace
 
 
+_STREAM_MSGTYPES = frozenset(ch.msgtype for ch in STREAMS)  # ros.messages.MESSAGE_TYPES does not list them (yet)
+
+
 def _msg_class(msgtype: str) -> type:
     try:
         return message_class(msgtype)
     except LookupError:
+        if msgtype in _STREAM_MSGTYPES:
+            package, _, name = msgtype.split("/")
+            return getattr(importlib.import_module(f"{package}.msg"), name)
         raise BagError(f"message type {msgtype} is not one hop_monitor can play or record") from None
 
 
@@ -245,7 +254,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
                             raise BagError("hop_monitor_node did not come up for recording")
                         pub.advance_to(0.0)
                         ex.spin_once(timeout_sec=0.05)
-                    pub.index = 0
+                    pub.rewind()
                     wall0 = time.monotonic()
                     while not pub.done and not stop:
                         pub.advance_to((time.monotonic() - wall0) * speedup)

@@ -6,6 +6,9 @@ roughness, and what a frame IMU measures (docs/model.md §9).
                   B_k u + B_c u', its exact response (``scipy.signal.lsim``) or, with tyre lift-off, solve_ivp
 ``imu``           the IMU's specific force (gravity and grade included), gyro and orientation (REP 103), with
                   mount transform, noise and bias
+``drive``         the IMU along a drive whose speed, grade and payload change (a scenario): the model at each
+                  segment's operating point, the state carried across, a distance-based road, lift-off,
+                  a 16-bit MEMS IMU's quantisation
 ``run``           one simulation from a truck params file to its CSV, JSON summary and PNG
 ``cli_simulate``  ``hop-monitor simulate``: ``add_parser(subparsers)`` and ``run(args)``
 
@@ -25,6 +28,7 @@ _PUBLIC = {
     "response": ("TyreTerms", "TruckModel", "Response", "truck_model", "passive_model", "simulate", "settled_state",
                  "N_STATES", "STATE_NAMES"),
     "imu": ("ImuMount", "ImuNoise", "ImuRecord", "imu_measurement", "IMU_COLUMNS"),
+    "drive": ("DriveTruth", "ImuQuantisation", "MEMS_NOISE", "DriveSettings", "DriveImu", "drive_imu", "IMU_RATE_HZ"),
     "run": ("SimulationSetup", "Simulation", "run_simulation", "time_series", "write_csv", "write_plot",
             "write_summary", "MAX_SAMPLES"),
 }

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 110002947020
+    nanoseconds: 110019632620
   starting_time:
     nanoseconds_since_epoch: 1000000000000
-  message_count: 12171
+  message_count: 18882
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -74,6 +74,28 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
       message_count: 1102
     - topic_metadata:
+        name: /imu
+        type: sensor_msgs/msg/Imu
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: best_effort
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+      message_count: 8500
+    - topic_metadata:
         name: /hop_monitor/margin
         type: std_msgs/msg/Float64
         serialization_format: cdr
@@ -94,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 2189
+      message_count: 1728
     - topic_metadata:
         name: /hop_monitor/robust_margin
         type: std_msgs/msg/Float64
@@ -116,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 2189
+      message_count: 1728
     - topic_metadata:
         name: /hop_monitor/max_safe_speed
         type: std_msgs/msg/Float64
@@ -138,7 +160,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 2189
+      message_count: 1728
     - topic_metadata:
         name: /hop_monitor/verdict
         type: std_msgs/msg/String
@@ -182,7 +204,29 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 2189
+      message_count: 1728
+    - topic_metadata:
+        name: /hop_monitor/observed_modes
+        type: std_msgs/msg/Float64MultiArray
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      message_count: 56
     - topic_metadata:
         name: /diagnostics
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -204,7 +248,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 108
+      message_count: 107
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -214,8 +258,8 @@ rosbag2_bagfile_information:
       starting_time:
         nanoseconds_since_epoch: 1000000000000
       duration:
-        nanoseconds: 110002947020
-      message_count: 12171
+        nanoseconds: 110019632620
+      message_count: 18882
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario steep_loaded_descent"
   ros_distro: jazzy

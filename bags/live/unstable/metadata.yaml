@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 95002445690
+    nanoseconds: 95010401970
   starting_time:
-    nanoseconds_since_epoch: 1000000000000
-  message_count: 10517
+    nanoseconds_since_epoch: 1000000069130
+  message_count: 16924
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 952
+      message_count: 951
     - topic_metadata:
         name: /grade
         type: std_msgs/msg/Float64
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 952
+      message_count: 951
     - topic_metadata:
         name: /payload
         type: std_msgs/msg/Float64
@@ -72,7 +72,29 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 952
+      message_count: 951
+    - topic_metadata:
+        name: /imu
+        type: sensor_msgs/msg/Imu
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: best_effort
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+      message_count: 7924
     - topic_metadata:
         name: /hop_monitor/margin
         type: std_msgs/msg/Float64
@@ -94,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1891
+      message_count: 1512
     - topic_metadata:
         name: /hop_monitor/robust_margin
         type: std_msgs/msg/Float64
@@ -116,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1891
+      message_count: 1512
     - topic_metadata:
         name: /hop_monitor/max_safe_speed
         type: std_msgs/msg/Float64
@@ -138,7 +160,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1891
+      message_count: 1512
     - topic_metadata:
         name: /hop_monitor/verdict
         type: std_msgs/msg/String
@@ -160,7 +182,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-      message_count: 3
+      message_count: 4
     - topic_metadata:
         name: /hop_monitor/modes
         type: std_msgs/msg/Float64MultiArray
@@ -182,7 +204,29 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 1891
+      message_count: 1512
+    - topic_metadata:
+        name: /hop_monitor/observed_modes
+        type: std_msgs/msg/Float64MultiArray
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+      message_count: 0
     - topic_metadata:
         name: /diagnostics
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -204,7 +248,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 94
+      message_count: 95
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -212,10 +256,10 @@ rosbag2_bagfile_information:
   files:
     - path: unstable.mcap
       starting_time:
-        nanoseconds_since_epoch: 1000000000000
+        nanoseconds_since_epoch: 1000000069130
       duration:
-        nanoseconds: 95002445690
-      message_count: 10517
+        nanoseconds: 95010401970
+      message_count: 16924
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario unstable"
   ros_distro: jazzy

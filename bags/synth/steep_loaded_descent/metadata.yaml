@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 110000000000
   starting_time:
     nanoseconds_since_epoch: 1767225600000000000
-  message_count: 3303
+  message_count: 14304
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -73,6 +73,28 @@ rosbag2_bagfile_information:
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
       message_count: 1101
+    - topic_metadata:
+        name: /imu
+        type: sensor_msgs/msg/Imu
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: best_effort
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+      message_count: 11001
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -83,7 +105,7 @@ rosbag2_bagfile_information:
         nanoseconds_since_epoch: 1767225600000000000
       duration:
         nanoseconds: 110000000000
-      message_count: 3303
+      message_count: 14304
   custom_data:
     hop_monitor.written_by: "hop-monitor synth steep_loaded_descent"
   ros_distro: jazzy

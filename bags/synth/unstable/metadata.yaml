@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 95000000000
   starting_time:
     nanoseconds_since_epoch: 1767225600000000000
-  message_count: 2853
+  message_count: 12354
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -73,6 +73,28 @@ rosbag2_bagfile_information:
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
       message_count: 951
+    - topic_metadata:
+        name: /imu
+        type: sensor_msgs/msg/Imu
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: best_effort
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
+      message_count: 9501
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -83,7 +105,7 @@ rosbag2_bagfile_information:
         nanoseconds_since_epoch: 1767225600000000000
       duration:
         nanoseconds: 95000000000
-      message_count: 2853
+      message_count: 12354
   custom_data:
     hop_monitor.written_by: "hop-monitor synth unstable"
   ros_distro: jazzy
