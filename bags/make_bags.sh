@@ -14,14 +14,13 @@ for s in haul_cycle steep_loaded_descent unstable; do
 done
 # The haul cycle's sensor-fault variants and its sqlite3 copy are written without /imu: theirs would be
 # synth/haul_cycle's /imu byte for byte (same truth, truck, road and seed), and at 100 Hz it would take
-# bags/ past 5 MiB (~46 bytes a message in MCAP, ~400 in the uncompressed .db3). write_synth(imu=False)
-# until the synth command has a flag for it.
+# bags/ past 5 MiB (~46 bytes a message in MCAP, ~400 in the uncompressed .db3): --no-imu.
 for s in sensor_dropout noisy_sensors; do
-  python -c "import sys; from hop_monitor.bags import write_synth; write_synth(sys.argv[1], sys.argv[2], seed=0, storage='mcap', rate_hz=10.0, compress=True, overwrite=True, imu=False)" "synth/$s" "$s"
+  hop-monitor synth "$s" --out "synth/$s" --storage mcap --seed 0 --rate-hz 10 --compress --no-imu --overwrite
 done
 # sqlite3 uncompressed: a plain .db3 that sqlite tools and Foxglove open too (--compress would make it
 # rosbag2's .db3.zstd, which only ros2 bag and rosbags read); all of bags/ stays under 5 MiB
-python -c "import sys; from hop_monitor.bags import write_synth; write_synth(sys.argv[1], 'haul_cycle', seed=0, storage='sqlite3', rate_hz=10.0, overwrite=True, imu=False)" synth/haul_cycle_sqlite3
+hop-monitor synth haul_cycle --out synth/haul_cycle_sqlite3 --storage sqlite3 --seed 0 --rate-hz 10 --no-imu --overwrite
 # live node on the synthetic publisher, recorded through ROS (sim time, 10x): inputs, /imu and outputs
 hop-monitor record --out live/steep_loaded_descent --scenario steep_loaded_descent --speedup 10 --compress --overwrite
 hop-monitor record --out live/unstable --scenario unstable --speedup 10 --compress --overwrite

@@ -74,7 +74,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for storage in ("mcap", "sqlite3"):
             bag = Path(tmp) / f"haul_1h_{storage}"
-            write_synth(bag, "haul_cycle", rate_hz=50.0, duration_s=span, storage=storage)
+            # the margin path (inputs at 50 Hz): the observed modes of an IMU are timed by bench/modal_id_bench.py
+            write_synth(bag, "haul_cycle", rate_hz=50.0, duration_s=span, storage=storage, imu=False)
             replay(bag)  # numba kernels and the page cache warm, as for any second run
             t_read, b_read, (msgs, _) = timed(lambda: read_inputs(bag, params), args.repeat)
             t_rep, b_rep, res = timed(lambda: replay(bag), args.repeat)

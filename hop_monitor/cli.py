@@ -123,6 +123,11 @@ def _check_args(args: argparse.Namespace) -> str | None:
     if args.command == "synth" and args.duration is not None and args.duration * args.rate_hz > MAX_SYNTH_SAMPLES:
         return (f"--duration {args.duration:g} s at --rate-hz {args.rate_hz:g} is "
                 f"{args.duration * args.rate_hz:,.0f} samples per topic: beyond the limit of {MAX_SYNTH_SAMPLES:,}")
+    if args.command == "synth" and args.duration is not None and not args.no_imu:
+        from .sim import IMU_RATE_HZ
+        if args.duration * IMU_RATE_HZ > MAX_SYNTH_SAMPLES:
+            return (f"--duration {args.duration:g} s is {args.duration * IMU_RATE_HZ:,.0f} IMU samples "
+                    f"({IMU_RATE_HZ:g} Hz): beyond the limit of {MAX_SYNTH_SAMPLES:,} (use --no-imu for a longer bag)")
     return None
 
 
@@ -298,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--duration", type=_in_range(0.0, MAX_SYNTH_DURATION_S, "s", lo_open=True), default=None,
                     metavar="S", help=f"seconds, > 0 and <= {MAX_SYNTH_DURATION_S:g}, at most "
                                       f"{MAX_SYNTH_SAMPLES:,} samples (default: one scenario)")
+    sy.add_argument("--no-imu", action="store_true",
+                    help="no /imu (by default the scenario truck's frame IMU is simulated at 100 Hz: "
+                         "sensor_msgs/Imu, the observed modes' input)")
     sy.add_argument("--overwrite", action="store_true")
     sy.add_argument("--compress", action="store_true", help="zstd compression as ros2 bag record does it: MCAP zstd chunks (every MCAP reader opens it); sqlite3: rosbag2 file compression (.db3.zstd)")
     sy.set_defaults(func=_cmd_synth)
@@ -424,7 +432,8 @@ def _scenarios() -> dict[str, str]:
 def _cmd_synth(args: argparse.Namespace) -> int:
     from .bags import write_synth
     info = write_synth(args.out, args.scenario, seed=args.seed, storage=args.storage, rate_hz=args.rate_hz,
-                       duration_s=args.duration, overwrite=args.overwrite, compress=args.compress)
+                       duration_s=args.duration, overwrite=args.overwrite, compress=args.compress,
+                       imu=not args.no_imu)
     print(f"wrote {args.out} ({args.storage}): {info['description']}; {info['duration_s']:.0f} s at "
           f"{info['rate_hz']:g} Hz, seed {info['seed']}"
           + (f"; meant for truck overrides {info['truck_overrides']}" if info["truck_overrides"] else ""))

@@ -209,7 +209,7 @@ def test_synth_mcap_opens_with_both_readers(tmp_path, compress):
     bag = tmp_path / "synth"
     write_synth(bag, "noisy_sensors", duration_s=40, compress=compress)
     msgs = assert_mcap_bag(bag, compressed=compress)
-    assert {m[0] for m in msgs} == {"/speed", "/grade", "/payload"}
+    assert {m[0] for m in msgs} == {"/speed", "/grade", "/payload", "/imu"}
     # the noisy scenario has NaN and inf readings: they survive both decoders
     values = [m[3]["data"] for m in msgs]
     assert any(math.isnan(v) for v in values) or any(math.isinf(v) for v in values)

@@ -301,7 +301,7 @@ def _interrupted_line(err: str) -> str:
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path, sig, code):
     long_bag = tmp_path / "long"
-    write_synth(long_bag, "haul_cycle", duration_s=1800)
+    write_synth(long_bag, "haul_cycle", duration_s=1800, imu=False)
     out = tmp_path / "out"
     first = cli("replay", str(BAGS / "synth/steep_loaded_descent"), "--out", str(out), "--no-progress")
     assert first.returncode == 0, first.stderr
