@@ -5,6 +5,11 @@
    (cycle p99 < 2 ms; robust margin over 243 cases < 10 ms), with the node's filterpy input filters.
    Side by side in the same run: the same cycle on the compiled filters, with a 1-member uncertainty
    set (robust margin off), and a bare eigenvalue call on one case.
+   The IMU (issue 14): the same cycle with observe.enabled false, and on with a simulated frame IMU at 100 Hz
+   (5 sensor_msgs/Imu per 20 Hz cycle through the node's IMU callback, the cycle handing the tracker its
+   predicted modes), and the tracker's update (SSI + envelope on the 60 s window, every 2 s: on the node's
+   other timer, timed on its own); and the cycle while an update runs in another thread (what a
+   MultiThreadedExecutor would do to it under the GIL).
 2. End-to-end latency: hop_monitor_node in its own process; this process publishes speed/grade/
    payload at 50 Hz and toggles speed between two values; latency = first changed ~/margin received
    minus the first publish of the new value (includes the wait for the node's next timer tick).
@@ -30,6 +35,7 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import Imu  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from hop_monitor.monitor import output_channel  # noqa: E402
@@ -42,31 +48,105 @@ def pct(x, q):
     return float(np.percentile(np.asarray(x) * 1e3, q))
 
 
-def cycle_times(n: int, levels: int, backend: str = "filterpy") -> np.ndarray:
+IMU_HZ = 100.0
+CYCLE_S = 0.05  # the node's default 20 Hz
+
+
+def simulated_imu(seconds: float = 120.0) -> list[Imu]:
+    """The loaded reference truck at 30 km/h on a class D road, frame IMU at 100 Hz with noise (hop_monitor.sim),
+    as sensor_msgs/Imu (stamps set when sent); the bench loops over it."""
+    from hop_monitor.observe import DEFAULT_IMU_NOISE
+    from hop_monitor.sim.run import SimulationSetup, run_simulation
+    imu = run_simulation(SimulationSetup(speed_kmh=30.0, payload_t=227.0, road_class="D", duration_s=seconds,
+                                         rate_hz=IMU_HZ, seed=0, noise=DEFAULT_IMU_NOISE)).imu
+    out = []
+    for a, w in zip(imu.accel_mps2, imu.gyro_rad_s):
+        m = Imu()
+        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = (float(x) for x in a)
+        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = (float(x) for x in w)
+        out.append(m)
+    return out
+
+
+def cycle_times(n: int, levels: int, backend: str = "filterpy", *, observe: bool | None = None,
+                imu: list[Imu] | None = None, update_period_s: float = 2.0,
+                contended: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-cycle compute of ``n`` cycles (after 200 warm-up ones): feed the 3 inputs (and, with ``imu``, the
+    100 Hz IMU messages of the cycle's 50 ms through the node's IMU callback), the node's cycle (step, predicted
+    modes to the tracker, publish). ``observe``: observe.enabled (None: the node's default). With an IMU the
+    tracker's update runs every ``update_period_s`` between cycles, timed apart; ``contended``: instead, updates
+    run back to back in a second thread all along. Returns (cycle s, update s, IMU message s)."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    node = HopMonitorNode(context=ctx, parameter_overrides=[Parameter("monitor.uncertainty_levels", value=levels),
-                                                             Parameter("monitor.rate_hz", value=0.1),
-                                                             Parameter("estimator.backend", value=backend)])
+    overrides = [Parameter("monitor.uncertainty_levels", value=levels), Parameter("monitor.rate_hz", value=0.1),
+                 Parameter("estimator.backend", value=backend), Parameter("observe.update_period_s", value=600.0)]
+    if observe is not None:
+        overrides.append(Parameter("observe.enabled", value=observe))
+    node = HopMonitorNode(context=ctx, parameter_overrides=overrides)
     assert node.monitor.settings.estimator_backend == backend
+    assert (node.tracker is not None) == (observe is not False)
     mon = node.monitor
     gc.freeze()  # as hop_monitor.ros.node.main() does after start-up
     out = np.empty(n)
+    updates: list[float] = []
+    feeds: list[float] = []
     rng = np.random.default_rng(0)
+    per_cycle = int(round(IMU_HZ * CYCLE_S))
+    every = int(round(update_period_s / CYCLE_S))
+    stop = [False]
+    now = [1000.0]  # the cycle's time, for the contending updates
+    worker = None
+    if contended:
+        import threading
+
+        def hammer():
+            while not stop[0]:
+                t1 = time.perf_counter()
+                node.tracker.update(now[0])
+                updates.append(time.perf_counter() - t1)
+        worker = threading.Thread(target=hammer, daemon=True)
     try:
+        j = 0
         for k in range(n + 200):
-            t = k * 0.05
+            t = k * CYCLE_S
+            batch = []
+            if imu is not None:
+                for i in range(per_cycle):
+                    m = imu[j % len(imu)]
+                    sec, nsec = divmod(int(round((t - CYCLE_S + (i + 1) / IMU_HZ) * 1e9)) + 10**9 * 1000, 10**9)
+                    m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+                    batch.append(m)
+                    j += 1
+            if worker is not None and k == 1400:  # the window is full (60 s + warm-up): start the contention
+                worker.start()
             t0 = time.perf_counter()
             mon.feed("speed", t, 11.0 + 0.05 * rng.normal(), t)
             mon.feed("grade", t, math.atan(-0.10 + 0.002 * rng.normal()), t)
             mon.feed("payload", t, 227e3 + 2000 * rng.normal(), t)
-            node.publish_result(mon.step(t))
+            t_imu = time.perf_counter()
+            for m in batch:
+                node.feed_imu(m)
+            t_imu = time.perf_counter() - t_imu
+            now[0] = t + 1000.0
+            node.run_cycle(t + 1000.0)
             if k >= 200:
                 out[k - 200] = time.perf_counter() - t0
+                if batch:
+                    feeds.append(t_imu / len(batch))
+            if imu is not None and not contended and k % every == every - 1:
+                t1 = time.perf_counter()
+                node.publish_observed(node.tracker.update(t + 1000.0))
+                if t >= node.observe_settings.window_s:  # a full window: the update's real cost
+                    updates.append(time.perf_counter() - t1)
     finally:
+        stop[0] = True
+        if worker is not None and worker.is_alive():
+            worker.join()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    return out
+    if contended:
+        out = out[1400 - 200:]  # the cycles that ran beside an update
+    return out, np.asarray(updates), np.asarray(feeds)
 
 
 def latency(steps: int, rate_hz: float) -> np.ndarray:
@@ -143,9 +223,14 @@ def main() -> int:
         t0 = time.perf_counter()
         evaluate(vp, 11.0, -0.1)
         base.append(time.perf_counter() - t0)
-    full = cycle_times(args.cycles, 3, "filterpy")
-    fast = cycle_times(args.cycles, 3, "compiled")
-    lean = cycle_times(args.cycles, 1, "filterpy")
+    full, _, _ = cycle_times(args.cycles, 3, "filterpy")
+    fast, _, _ = cycle_times(args.cycles, 3, "compiled")
+    lean, _, _ = cycle_times(args.cycles, 1, "filterpy")
+    imu = simulated_imu()
+    off, _, _ = cycle_times(args.cycles, 3, "filterpy", observe=False)
+    on, upd, feed = cycle_times(args.cycles, 3, "filterpy", observe=True, imu=imu)
+    busy, busy_upd, _ = cycle_times(max(args.cycles // 5, 2000), 3, "filterpy", observe=True, imu=imu,
+                                    contended=True)
     print(f"per-cycle compute, {args.cycles:,} cycles (feed 3 inputs + step + build and publish all messages):")
     print(f"  full cycle, filterpy filters (node default) p50 {pct(full, 50):6.3f} ms   p99 {pct(full, 99):6.3f} ms"
           f"   budget: p99 < 2 ms -> {'MET' if pct(full, 99) < 2 else 'MISSED'}")
@@ -156,6 +241,17 @@ def main() -> int:
     print(f"  robust margin's share (difference)         p50 {pct(full, 50) - pct(lean, 50):6.3f} ms"
           f"               budget: < 10 ms -> {'MET' if pct(full, 99) - pct(lean, 50) < 10 else 'MISSED'}")
     print(f"  baseline: one bare evaluate() of one case  p50 {pct(base, 50):6.3f} ms   p99 {pct(base, 99):6.3f} ms")
+    print("the IMU (observe.*; the same cycle, filterpy filters, 3-level uncertainty set):")
+    print(f"  IMU off (observe.enabled false)            p50 {pct(off, 50):6.3f} ms   p99 {pct(off, 99):6.3f} ms")
+    print(f"  IMU on, 100 Hz (5 Imu msgs + cycle)        p50 {pct(on, 50):6.3f} ms   p99 {pct(on, 99):6.3f} ms"
+          f"   budget: p99 <= 2 ms -> {'MET' if pct(on, 99) <= 2 else 'MISSED'}")
+    print(f"  the IMU's share (difference)               p50 {pct(on, 50) - pct(off, 50):6.3f} ms   "
+          f"p99 {pct(on, 99) - pct(off, 99):6.3f} ms")
+    print(f"  one Imu message (callback -> tracker)      p50 {pct(feed, 50):6.3f} ms   p99 {pct(feed, 99):6.3f} ms")
+    print(f"  tracker update, 60 s window, {upd.size:4d} runs  p50 {pct(upd, 50):6.3f} ms   p99 {pct(upd, 99):6.3f} ms"
+          f"   (own timer, every 2 s: delays the cycle due meanwhile by at most this)")
+    print(f"  cycle beside an update in a 2nd thread     p50 {pct(busy, 50):6.3f} ms   p99 {pct(busy, 99):6.3f} ms"
+          f"   ({busy.size} cycles; updates then p50 {pct(busy_upd, 50):.1f} ms: a MultiThreadedExecutor's case)")
     for rate in (20.0, 200.0):
         lat = latency(args.latency_steps, rate)
         print(f"end-to-end latency input publish -> ~/margin received, node at {rate:g} Hz, {len(lat)} steps: "

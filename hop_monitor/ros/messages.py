@@ -2,7 +2,7 @@
 
 An ``OutputChannel``'s value (a float, a verdict name, a ``ModesValue``, the diagnostic statuses) becomes
 its message here; ``builder(msgtype)`` gives the node one callable per output, ``message_class``
-the class of any message type the monitor's topics (and /clock) use.
+the class of any message type the monitor's topics (and /clock) use, the IMU's sensor_msgs/Imu included.
 """
 
 from __future__ import annotations
@@ -16,15 +16,17 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 
 from ..model.stability import DiagnosticLevel, StabilityClass
-from ..monitor import INPUTS, OUTPUTS, ModesValue
+from ..monitor import INPUTS, OUTPUTS, STREAMS, ModesValue
 
 __all__ = ["MESSAGE_TYPES", "CLOCK_MSGTYPE", "DIAGNOSTIC_ARRAY", "message_class", "float64", "string",
            "float64_multi_array", "diagnostic_status", "diagnostic_array", "cleared_values", "builder", "Builder", "STALE_VALUES"]
 
 CLOCK_MSGTYPE = "rosgraph_msgs/msg/Clock"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"  # the outputs whose value is a list of statuses
-# every message type on the monitor's topics: the inputs' accepted forms, the outputs, and /clock
+# every message type on the monitor's topics: the inputs' accepted forms, the stream inputs (the IMU), the
+# outputs, and /clock
 MESSAGE_TYPES: frozenset[str] = frozenset([f.msgtype for ch in INPUTS for f in ch.forms]
+                                          + [ch.msgtype for ch in STREAMS]
                                           + [ch.msgtype for ch in OUTPUTS] + [CLOCK_MSGTYPE])
 
 # What a held output says once the monitor has no current value (stopped, or no /clock on sim time):

@@ -5,6 +5,20 @@ overridable: ``speed``, ``grade``, ``payload``) and publishes every output of ``
 by its publish rule (``~/margin``, ``~/robust_margin``, ``~/max_safe_speed``, ``~/verdict`` latched,
 ``~/modes``, ``/diagnostics``). All physics is in the core; this module converts messages only
 (``ros.messages``, QoS from ``ros.qos``).
+
+With ``observe.enabled`` it also watches the frame IMU (``monitor.IMU_INPUT``: sensor_msgs/Imu on the relative,
+remappable ``imu``, sensor QoS, overridable): every message goes to a ``monitor.observed.ImuTracker`` (a bad one is
+counted there and never reaches the margin path), every cycle with a verdict hands it the model's predicted
+modes, and a timer of its own (``observe.update_period_s``, own callback group) identifies the observed modes,
+publishes ``~/observed_modes`` and leaves the result for the next cycle's /diagnostics ("observed modes").
+
+One thread: the node spins on a SingleThreadedExecutor. The update (SSI on a 60 s window, ~20-25 ms of
+numpy/scipy, much of it Python-level and holding the GIL) then delays the cycle that falls due while it runs by
+at most its duration, once per update period; the cycle's own compute is unchanged (bench/node_bench.py
+measures both). A MultiThreadedExecutor would not run the two in parallel under the GIL (it would interleave
+them at the interpreter's switch interval, stretching every cycle that overlaps an update instead of delaying
+one), costs more per callback, and would need locking around the tracker; the callback groups are already
+separate should a GIL-free SSI make it worth it.
 """
 
 from __future__ import annotations
@@ -21,6 +35,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -31,12 +46,13 @@ from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..errors import ConfigError
-from ..monitor import (BACKWARD_JUMP_S, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel, Monitor,
-                       MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text, status_name,
-                       stopped_message)
+from ..monitor import (BACKWARD_JUMP_S, IMU_INPUT, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel,
+                       MessageForm, Monitor, MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text,
+                       status_name, stopped_message)
+from ..monitor.observed import ImuTracker, ObservedModes, ObserveSettings
 from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
-from ..model.stability import DiagnosticLevel
+from ..model.stability import DiagnosticLevel, StabilityClass
 from ..model.truck import TruckDescription
 from .messages import DIAGNOSTIC_ARRAY, STALE_VALUES, Builder, builder, cleared_values, diagnostic_array, message_class
 from .qos import qos_profile, subscription_qos
@@ -123,6 +139,7 @@ class _Output:
 
 
 _EVERY_CYCLE, _ON_CHANGE = Publish.EVERY_CYCLE, Publish.ON_CHANGE  # (module globals: read once a cycle each)
+_UNSTABLE = StabilityClass.UNSTABLE  # a verdict at or below it is the model's (not INFEASIBLE or STALE)
 
 
 class HopMonitorNode(Node):
@@ -187,12 +204,31 @@ class HopMonitorNode(Node):
         self._input_topics = {ch.name: self.resolve_topic_name(ch.topic) for ch in INPUTS}
 
         # ---- outputs
-        self._outputs = [_Output(ch, self.create_publisher(message_class(ch.msgtype), ch.topic, qos_profile(ch.qos)),
-                                 builder(ch.msgtype)) for ch in OUTPUTS]
-        self._output_context = OutputContext(node_name=self.fqn, hardware_id=self.truck.id,
-                                             input_topics=self._input_topics)
+        outputs = [_Output(ch, self.create_publisher(message_class(ch.msgtype), ch.topic, qos_profile(ch.qos)),
+                           builder(ch.msgtype)) for ch in OUTPUTS]
+        self._outputs = [o for o in outputs if o.rule is not Publish.ON_OBSERVATION]  # the cycle's
+        self._observed_outputs = [o for o in outputs if o.rule is Publish.ON_OBSERVATION]  # the IMU timer's
         self._stamp = lambda: self.get_clock().now().to_msg()  # a header's stamp, read only when one is built
         self.last_result: CycleResult | None = None
+
+        # ---- the IMU and the observed modes (observe.enabled): the tracker, its subscription and update timer
+        self.observe_settings = ObserveSettings.from_params(params)
+        self.tracker: ImuTracker | None = None
+        self.imu_topic: str | None = None  # resolved, when watched
+        self._observe_timer = None
+        status_topics = dict(self._input_topics)
+        if self.observe_settings.enabled:
+            self.tracker = ImuTracker(self.observe_settings)
+            self.imu_topic = status_topics[IMU_INPUT.name] = self.resolve_topic_name(IMU_INPUT.topic)
+            self._observe_group = MutuallyExclusiveCallbackGroup()
+            self.create_subscription(message_class(IMU_INPUT.msgtype), IMU_INPUT.topic, self.feed_imu,
+                                     **subscription_qos(IMU_INPUT.qos), callback_group=self._observe_group)
+            self._observe_timer = self.create_timer(self.observe_settings.update_period_s, self._observe,
+                                                    callback_group=self._observe_group)
+        self._output_context = OutputContext(node_name=self.fqn, hardware_id=self.truck.id,
+                                             input_topics=status_topics)
+        if self.tracker is not None:
+            self.tracker.update(self.now_s())  # "no IMU data on /imu" until the first message: the cycles say so
         self.timer = self.create_timer(1.0 / params["monitor.rate_hz"], self._tick)
         # a backward jump of the ROS clock (looped bag with /clock) resets filters and hysteresis now
         self._jump_handle = self.get_clock().create_jump_callback(
@@ -208,7 +244,10 @@ class HopMonitorNode(Node):
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
             f"{params['monitor.zeta_sm']:g}; inputs {', '.join(self._input_topics.values())}; "
-            f"{params['estimator.backend']} input filters")
+            f"{params['estimator.backend']} input filters; "
+            + (f"observed modes from {self.imu_topic} every {self.observe_settings.update_period_s:g} s "
+               f"({self.observe_settings.window_s:g} s window)" if self.tracker is not None else
+               "observed modes off (observe.enabled false)"))
 
     def _coerce_overrides(self) -> None:
         """Our parameters' start-up values (params files, -p, constructor overrides) in their declared type."""
@@ -241,6 +280,14 @@ class HopMonitorNode(Node):
         now = self.now_s()
         self.monitor.feed(name, stamp_s if stamp_s > 0 else now, value, now)
 
+    def feed_imu(self, msg) -> None:
+        """One sensor_msgs/Imu to the tracker (stamp: header.stamp, 0 = the time of receipt). It judges the
+        sample (non-finite, out of range, out of order: counted, shown in the observed status); nothing of it
+        reaches the margin path."""
+        stamp_s = MessageForm.stamp_s(msg)
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        self.tracker.feed(stamp_s if stamp_s > 0 else self.now_s(), (a.x, a.y, a.z), (w.x, w.y, w.z))
+
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, changes: Sequence[rclpy.parameter.Parameter]) -> SetParametersResult:
         updates: dict[str, Any] = {}
@@ -265,6 +312,10 @@ class HopMonitorNode(Node):
         if jump.delta.nanoseconds < 0:
             self.monitor.clock_jumped_back(self.now_s())
             self.timer.reset()
+            if self.tracker is not None:  # a new window: the old one's stamps would reject every new sample
+                self.tracker = ImuTracker(self.observe_settings)
+                self.tracker.update(self.now_s())
+                self._observe_timer.reset()
             self.get_logger().warning(f"clock jumped back {-jump.delta.nanoseconds * 1e-9:.2f} s: filters and "
                                       "hysteresis reset")
 
@@ -272,9 +323,35 @@ class HopMonitorNode(Node):
     def _tick(self) -> None:
         if self._final_sent:  # stopped: the final STALE is the last word (a timer due meanwhile publishes nothing)
             return
-        r = self.monitor.step(self.now_s())
+        self.run_cycle(self.now_s())
+
+    def run_cycle(self, now_s: float) -> CycleResult:
+        """One margin cycle at ``now_s``: step the monitor, hand the tracker the predicted modes (a cycle with
+        a verdict), attach the latest observed modes, publish every output by its rule."""
+        r = self.monitor.step(now_s)
+        tracker = self.tracker
+        if tracker is not None:
+            if r.verdict <= _UNSTABLE:
+                labelled: dict[str, tuple[float, float]] = {}
+                for m in r.modes:  # least damped first: the first of a label is its prediction
+                    if m.label not in labelled:
+                        labelled[m.label] = (m.frequency_hz, m.zeta)
+                tracker.feed_prediction(r.time_s, labelled)
+            r.observed = tracker.latest
         self.last_result = r
         self.publish_result(r)
+        return r
+
+    def _observe(self) -> None:
+        """The observed-modes timer: identify the window's modes, publish ~/observed_modes (every update)."""
+        if self._final_sent:
+            return
+        self.publish_observed(self.tracker.update(self.now_s()))
+
+    def publish_observed(self, o: ObservedModes) -> None:
+        ctx, stamp = self._output_context, self._stamp
+        for out in self._observed_outputs:
+            out.publish(out.build(out.value(o, ctx), stamp))
 
     def publish_result(self, r: CycleResult) -> None:
         """Every output by its publish rule (monitor.channels.Publish)."""
@@ -309,6 +386,8 @@ class HopMonitorNode(Node):
         self._final_sent = True
         self.timer.cancel()  # no cycle after the last word: a late subscriber must see STALE, not a verdict
         self._clock_watchdog.cancel()
+        if self._observe_timer is not None:
+            self._observe_timer.cancel()  # nor an observed-modes update
         r, ctx = self.last_result, self._output_context
         for out in self._outputs:
             if out.channel.msgtype != DIAGNOSTIC_ARRAY:
@@ -318,6 +397,8 @@ class HopMonitorNode(Node):
             else:  # stopped before the first cycle
                 statuses = [(status_name(self.fqn, "power hop"), {})] + [
                     (status_name(self.fqn, f"input {topic}"), {}) for topic in self._input_topics.values()]
+                if self.tracker is not None:
+                    statuses.append((status_name(self.fqn, "observed modes"), {}))
             out.publisher.publish(out.build([(name, DiagnosticLevel.STALE, stopped_message(how),
                                               self.truck.id, cleared_values(values)) for name, values in statuses],
                                             self._stamp))
@@ -407,6 +488,10 @@ USAGE = """usage: hop_monitor_node [-h] [--ros-args [--params-file FILE] [-p NAM
 
 Power-hop monitor node (node name hop_monitor). Subscribes to speed (m/s), grade (%), payload (t);
 publishes ~/margin, ~/robust_margin, ~/verdict (latched), ~/modes, ~/max_safe_speed, /diagnostics.
+With observe.enabled (default true) it also watches the frame IMU on imu (sensor_msgs/Imu, /imu unless
+remapped; its mount: imu.*) and publishes the modes it observes beside the model's on ~/observed_modes
+every observe.update_period_s, and an "observed modes" status on /diagnostics (ERROR hop detected,
+WARN model out of calibration). A bad IMU message is counted there, never used for the margin.
 Every argument but -h/--help is a ROS argument and goes after --ros-args; anything else (a params
 file or -p before --ros-args, after a closing --, a stray word) is refused with exit 2.
 The params files together must describe the whole truck (every truck.* field; monitor.* and
