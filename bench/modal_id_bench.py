@@ -1,9 +1,15 @@
 """Benchmark: the observed-modes estimator (hop_monitor.observe) against the model's truth, in four tables.
 
-  (1) damping ratio bias and spread of ``identify_modes`` for bounce zeta 0.02-0.2 (the loaded truck's passive
-      modes, tyre damping scaled; 60 s windows at 100 Hz, class D road at 30 km/h, IMU noise), over --seeds seeds;
-      with --gaussian-road the road's sinusoids also get Rayleigh amplitudes (a Gaussian road: the simulator's
-      fixed-amplitude sum varies less from seed to seed)
+  (1) frequency error and damping ratio bias and spread of ``identify_modes`` for bounce zeta 0.02-0.2 (the loaded
+      truck's passive modes, tyre damping scaled; 60 s windows at 100 Hz, class D road at 30 km/h, IMU noise), over
+      --seeds seeds, with PyOMA2's SSI-cov (an independent implementation: ``pyoma2_modes``) on the same windows
+      beside ours. The road is Gaussian (``iso8608_road(..., amplitudes="rayleigh")``: Rayleigh amplitudes, the
+      honest case) unless --fixed-road (the simulator's default fixed-amplitude sum, which varies less from seed
+      to seed). Physics bound on the spread: a mode of frequency f and damping zeta observed for T seconds under
+      random (locally white) excitation has sd(zeta) >= sqrt(zeta / (2 pi f T)) (the Cramer-Rao bound of the
+      continuous AR(2) drift 2 zeta omega, Fisher information T / (4 zeta omega)): 0.0106 at zeta 0.05, 1.18 Hz,
+      60 s, so the issue's spread target < 0.01 is not reachable with 60 s windows (it needs T >~ 67 s at the
+      bound); the table prints it as "bound"
   (2) the envelope detector's delay against the growth rate sigma of unstable operating points (lift-off on,
       1 mm kick at t = 0 = onset; smooth road and classes A, B): the deadline is 3 / sigma (three e-folds)
   (3) false detections of the envelope detector on a stable, lightly damped truck (bounce zeta 0.02) over
@@ -11,17 +17,21 @@
       both channels at both modal frequencies
   (4) update time per window (identify_modes on 60 s at 100 Hz; envelope_growth on one channel)
 
-    ./dev.sh bench modal_id_bench [--seeds 50] [--hours 10] [--skip zeta,delay,false,time] [--gaussian-road]
-                                  [--seed-base 1000]
+    ./dev.sh bench modal_id_bench [--seeds 50] [--hours 10] [--skip zeta,delay,false,time] [--fixed-road]
+                                  [--no-oracle] [--seed-base 1000]
+
+PyOMA2 (``pyoma-2``, requirements/dev.txt) is a test and bench dependency only: hop_monitor never imports it.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import logging
 import math
+import os
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,7 +41,7 @@ from hop_monitor.observe import (BOUNCE, DEFAULT_IMU_NOISE, PITCH, envelope_grow
                                  model_modes, passive_truck_at_zeta)
 from hop_monitor.sim.imu import imu_measurement
 from hop_monitor.sim.response import simulate, truck_model
-from hop_monitor.sim.road import RoadInput, iso8608_road, road_spectrum, zero_road
+from hop_monitor.sim.road import iso8608_road, zero_road
 
 RATE_HZ = 100.0
 WINDOW_S = 60.0
@@ -42,48 +52,107 @@ UNSTABLE = {"truck.tyre_stiffness_front_n_per_m": 6.0e6, "truck.tyre_stiffness_r
 UNSTABLE_POINTS = ((5000.0, 40.0), (5000.0, 56.0), (5000.0, 70.0), (0.0, 56.0), (0.0, 70.0))  # (c N s/m, km/h)
 
 
-def gaussian_road(road_class: str, wheelbase_m: float, duration_s: float, seed: int) -> RoadInput:
-    """The simulator's ISO 8608 synthesis with Rayleigh amplitudes (E r^2 = 1): a Gaussian road of the same PSD."""
-    t = np.arange(int(round(duration_s * RATE_HZ)) + 1) / RATE_HZ
-    step = SPEED_MPS / RATE_HZ
-    spec, _ = road_spectrum(road_class, SPEED_MPS * t[-1] + wheelbase_m + step, step, seed)
-    rayleigh = np.sqrt(-np.log(np.random.default_rng(seed + 7919).uniform(size=spec.amplitude_m.size)))
-    spec = dataclasses.replace(spec, amplitude_m=spec.amplitude_m * rayleigh)
-    n = t.size
-    return RoadInput(t_s=t, front_m=spec.on_grid(n, step), rear_m=spec.on_grid(n, step, shift_m=wheelbase_m),
-                     front_rate_mps=SPEED_MPS * spec.on_grid(n, step, derivative=True),
-                     rear_rate_mps=SPEED_MPS * spec.on_grid(n, step, shift_m=wheelbase_m, derivative=True),
-                     rear_delay_s=wheelbase_m / SPEED_MPS, description=f"Gaussian ISO 8608 class {road_class}")
+@dataclass(frozen=True, slots=True)
+class OracleMode:
+    """One mode as PyOMA2 reads it (its Fn is the natural frequency |s| / 2 pi; here the damped one, as ours)."""
+
+    frequency_hz: float  # damped: |s| sqrt(1 - zeta^2) / 2 pi (eq. 4.2)
+    zeta: float  # -Re s / |s| (eq. 4.1)
+    order: int  # the model order PyOMA2's mpe picked
 
 
-def zeta_table(seeds: int, gaussian: bool) -> None:
+PYOMA2_DECIMATION = 8  # 100 Hz -> 12.5 Hz, ours' analysis rate (ModalIdOptions.analysis_rate_hz)
+PYOMA2_BLOCK_ROWS = 19  # lags up to 2 x 19 / 12.5 Hz ~ 3 s, ours' max_lag_s
+PYOMA2_MAX_ORDER = 30  # ours' max_order, even orders (step 2)
+
+
+def pyoma2_modes(samples: np.ndarray, rate_hz: float, frequencies_hz: list[float]) -> list[OracleMode | None]:
+    """PyOMA2's SSI-cov on the same window as ``identify_modes`` (N x channels at ``rate_hz``): its own linear
+    detrend and FIR decimation to ours' analysis rate, block rows and orders matching ours, no hard criteria but
+    0 < zeta < 0.5, its default soft (stabilisation) criteria; then its ``mpe`` at ``frequencies_hz`` with
+    order_in "find_min" (the lowest order at which a stable pole sits within 5 % of every frequency asked). One
+    entry per frequency asked, in that order; None where PyOMA2 found nothing."""
+    os.environ.setdefault("TQDM_DISABLE", "1")  # PyOMA2's progress bars
+    from pyoma2.algorithms import SSI
+    from pyoma2.setup.single import SingleSetup
+    logging.getLogger("pyoma2").setLevel(logging.ERROR)
+    setup = SingleSetup(np.array(samples, dtype=np.float64), fs=rate_hz)
+    setup.detrend_data(type="linear")
+    if PYOMA2_DECIMATION > 1:
+        setup.decimate_data(q=PYOMA2_DECIMATION, ftype="fir")
+    alg = SSI(name="ssicov", method="cov", br=PYOMA2_BLOCK_ROWS, ordmax=PYOMA2_MAX_ORDER, step=2,
+              hc={"xi_max": 0.5, "mpc_lim": None, "mpd_lim": None, "CoV_max": None})
+    setup.add_algorithms(alg)
+    setup.run_by_name("ssicov")
+    order = np.argsort(frequencies_hz)  # find_min compares its (sorted) poles with the list as given
+    setup.mpe("ssicov", sel_freq=[float(frequencies_hz[i]) for i in order], order_in="find_min", rtol=0.05)
+    r = alg.result
+    out: list[OracleMode | None] = [None] * len(frequencies_hz)
+    if r.order_out is None or len(r.Fn) != len(frequencies_hz):
+        return out
+    for k, i in enumerate(order):
+        fn, xi = float(r.Fn[k]), float(r.Xi[k])
+        out[i] = OracleMode(frequency_hz=fn * math.sqrt(max(1.0 - xi * xi, 0.0)), zeta=xi, order=int(r.order_out))
+    return out
+
+
+def zeta_bound(frequency_hz: float, zeta: float, duration_s: float) -> float:
+    """The Cramer-Rao bound on sd(zeta) from ``duration_s`` of one mode under locally white random excitation:
+    sqrt(zeta / (omega T)) (module docstring); checked by a full-state maximum-likelihood fit of a simulated
+    single mode (1.18 Hz, zeta 0.05, 60 s: 0.0113 over 400 runs against the bound's 0.0106)."""
+    return math.sqrt(zeta / (2 * math.pi * frequency_hz * duration_s))
+
+
+def zeta_table(seeds: int, gaussian: bool, oracle: bool) -> None:
     print(f"\n(1) identify_modes, {seeds} seeds per row, 60 s at 100 Hz, class D at 30 km/h, IMU noise "
-          f"{DEFAULT_IMU_NOISE.accel_std_mps2[2]:g} m/s^2 / {DEFAULT_IMU_NOISE.gyro_std_rad_s[1]:g} rad/s"
-          + (", Gaussian road" if gaussian else ", the simulator's road"))
-    print("  zeta_b | mode    truth f  truth z | found | f err mean  |max|  f sd(obs)  f sd(rep) | z bias   "
-          "z sd(obs) z sd(rep) rep/obs")
+          f"{DEFAULT_IMU_NOISE.accel_std_mps2[2]:g} m/s^2 / {DEFAULT_IMU_NOISE.gyro_std_rad_s[1]:g} rad/s, "
+          + ("a Gaussian road (Rayleigh amplitudes)" if gaussian else "the simulator's fixed-amplitude road")
+          + ("; PyOMA2 SSI-cov on the same windows" if oracle else ""))
+    print("  zeta_b | mode    truth f  truth z  bound | ours: found f err mean  |max|  z bias   z sd  z sd(rep) "
+          "rep/obs" + (" | PyOMA2: found f err mean  |max|  z bias   z sd | ours - PyOMA2: z mean  z sd"
+                       if oracle else ""))
     for zeta in ZETAS:
         model = passive_truck_at_zeta(zeta)
         truth = model_modes(model)
-        rows = {BOUNCE: [], PITCH: []}
+        labels = (BOUNCE, PITCH)
+        ours = {lab: [] for lab in labels}
+        theirs = {lab: [] for lab in labels}
         for seed in range(seeds):
-            road = gaussian_road("D", model.wheelbase_m, WINDOW_S, seed) if gaussian else None
-            est = identify_modes(imu_window(model, WINDOW_S, RATE_HZ, seed=seed, road=road), RATE_HZ)
-            for label in rows:
+            road = iso8608_road("D", SPEED_MPS, model.wheelbase_m, WINDOW_S, RATE_HZ, seed=seed,
+                                amplitudes="rayleigh" if gaussian else "fixed")
+            y = imu_window(model, WINDOW_S, RATE_HZ, seed=seed, road=road)
+            est = identify_modes(y, RATE_HZ)
+            found = pyoma2_modes(y, RATE_HZ, [truth[lab].frequency_hz for lab in labels]) if oracle else [None] * 2
+            for label, o in zip(labels, found):
                 m = est.mode(label)
-                if m is not None:
-                    rows[label].append((m.frequency_hz, m.frequency_std_hz, m.zeta, m.zeta_std))
-        for label, r in rows.items():
+                ours[label].append((m.frequency_hz, m.zeta, m.zeta_std) if m is not None else (math.nan,) * 3)
+                theirs[label].append((o.frequency_hz, o.zeta) if o is not None else (math.nan,) * 2)
+        for label in labels:
             tr = truth[label]
-            if len(r) < 2:
-                print(f"  {zeta:6.3f} | {label:6s} {tr.frequency_hz:8.4f} {tr.zeta:8.4f} | {len(r):3d}/{seeds} | -")
-                continue
-            f, fs, z, zs = np.array(r).T
-            err = f / tr.frequency_hz - 1
-            z_obs = np.std(z, ddof=1)
-            print(f"  {zeta:6.3f} | {label:6s} {tr.frequency_hz:8.4f} {tr.zeta:8.4f} | {len(r):3d}/{seeds} | "
-                  f"{np.mean(err):+9.4f} {np.max(np.abs(err)):7.4f} {np.std(f, ddof=1):9.4f} {np.nanmedian(fs):10.4f} | "
-                  f"{np.mean(z) - tr.zeta:+8.4f} {z_obs:9.4f} {np.nanmedian(zs):9.4f} {np.nanmedian(zs) / z_obs:6.2f}")
+            a, b = np.array(ours[label]), np.array(theirs[label])
+            ok_a, ok_b = np.isfinite(a[:, 0]), np.isfinite(b[:, 0])
+            line = (f"  {zeta:6.3f} | {label:6s} {tr.frequency_hz:8.4f} {tr.zeta:8.4f} "
+                    f"{zeta_bound(tr.frequency_hz, tr.zeta, WINDOW_S):6.4f} | {_stats(a[ok_a], tr, seeds)}")
+            if ok_a.sum() >= 2:
+                zs_rep, z_obs = np.nanmedian(a[ok_a, 2]), np.std(a[ok_a, 1], ddof=1)
+                line += f" {zs_rep:9.4f} {zs_rep / z_obs:6.2f}"
+            else:
+                line += " " * 17
+            if oracle:
+                both = ok_a & ok_b
+                d = a[both, 1] - b[both, 1]
+                diff = f"{np.mean(d):+7.4f} {np.std(d, ddof=1):6.4f}" if d.size >= 2 else "      -      -"
+                line += f" | {_stats(b[ok_b], tr, seeds)} | {diff}"
+            print(line)
+
+
+def _stats(rows: np.ndarray, tr, seeds: int) -> str:
+    """found, mean and max |relative frequency error|, zeta bias and sd (1 sigma over the seeds found)."""
+    if rows.shape[0] < 2:
+        return f"{rows.shape[0]:3d}/{seeds} {'-':>33s}"
+    err = rows[:, 0] / tr.frequency_hz - 1.0
+    return (f"{rows.shape[0]:3d}/{seeds} {np.mean(err):+9.4f} {np.max(np.abs(err)):7.4f} "
+            f"{np.mean(rows[:, 1]) - tr.zeta:+8.4f} {np.std(rows[:, 1], ddof=1):6.4f}")
 
 
 def _unstable(damping: float, speed_kmh: float):
@@ -186,7 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--hours", type=float, default=10.0)
     ap.add_argument("--skip", default="", help="comma-separated: zeta, delay, false, time")
-    ap.add_argument("--gaussian-road", action="store_true")
+    ap.add_argument("--fixed-road", action="store_true", help="table (1) on the simulator's fixed-amplitude road "
+                    "instead of the Gaussian one")
+    ap.add_argument("--no-oracle", action="store_true", help="table (1) without PyOMA2")
     ap.add_argument("--seed-base", type=int, default=1000, help="road seeds of the false-detection runs (the "
                     "thresholds were set on seeds 100-159)")
     args = ap.parse_args(argv)
@@ -194,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     if "time" not in skip:
         time_table()
     if "zeta" not in skip:
-        zeta_table(args.seeds, args.gaussian_road)
+        zeta_table(args.seeds, gaussian=not args.fixed_road, oracle=not args.no_oracle)
     if "delay" not in skip:
         delay_table()
     if "false" not in skip:

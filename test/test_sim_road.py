@@ -92,3 +92,33 @@ def test_zero_and_step_roads_and_bad_input():
         iso8608_road("C", 0.0, 5.9, 1.0, 10.0)
     with pytest.raises(ConfigError, match="duration"):
         iso8608_road("C", 5.0, 5.9, -1.0, 10.0)
+
+
+def test_rayleigh_amplitudes_make_a_gaussian_road_of_the_same_psd():
+    """``amplitudes="rayleigh"``: the same bins and phases as the default road, each amplitude times a Rayleigh
+    variate with E r^2 = 1 (the expected PSD unchanged, the per-bin power scattering as chi^2_2: coefficient of
+    variation 1, where the fixed-amplitude road's is 0); seeded; the default is the fixed-amplitude road."""
+    from hop_monitor.sim.road import road_spectrum
+    fixed, n_fft = road_spectrum("D", 3000.0, 0.1, 5)
+    gauss, n_fft_g = road_spectrum("D", 3000.0, 0.1, 5, amplitudes="rayleigh")
+    assert n_fft_g == n_fft
+    assert_array_equal(gauss.bin_index, fixed.bin_index)
+    assert_array_equal(gauss.phase_rad, fixed.phase_rad)
+    power = (gauss.amplitude_m / fixed.amplitude_m) ** 2  # r^2: exponential with mean 1
+    assert power.size > 10_000
+    assert np.mean(power) == pytest.approx(1.0, abs=0.03)
+    assert np.std(power) / np.mean(power) == pytest.approx(1.0, abs=0.05)
+    assert np.mean(power < np.log(2.0)) == pytest.approx(0.5, abs=0.02)  # the exponential's median is ln 2
+    a = iso8608_road("D", 8.0, 5.9, 5.0, 100.0, seed=7, amplitudes="rayleigh")
+    b = iso8608_road("D", 8.0, 5.9, 5.0, 100.0, seed=7, amplitudes="rayleigh")
+    c = iso8608_road("D", 8.0, 5.9, 5.0, 100.0, seed=7)
+    assert_array_equal(a.front_m, b.front_m)
+    assert not np.allclose(a.front_m, c.front_m)
+    assert_array_equal(c.front_m, iso8608_road("D", 8.0, 5.9, 5.0, 100.0, seed=7, amplitudes="fixed").front_m)
+    assert a.description.startswith("Gaussian ISO 8608") and c.description.startswith("ISO 8608")
+    with pytest.raises(ConfigError, match="amplitudes"):
+        iso8608_road("D", 8.0, 5.9, 5.0, 100.0, amplitudes="gaussian")
+    p = iso8608_profile("C", 2000.0, 0.05, seed=3, amplitudes="rayleigh")
+    n, P = scipy.signal.welch(p.elevation_m, fs=20.0, nperseg=4096)
+    s = (n >= 0.1) & (n <= 1.0)
+    assert np.mean(P[s]) / np.mean(displacement_psd_m3(n[s], "C")) == pytest.approx(1.0, abs=0.15)

@@ -56,8 +56,10 @@ def test_frequency_and_damping_at_zeta_005(zeta_005_windows, label):
     assert abs(bias) < 0.005
     assert spread < 0.01
     # "within a factor ~2": the jackknife is conservative on the simulator's road (measured 1.5-2.3 for zeta,
-    # 2.0-2.6 for f): a sum of sinusoids of fixed amplitudes varies less from seed to seed than a Gaussian road of
-    # the same PSD, on which the same jackknife reads ~0.5-0.8 of the spread (bench/modal_id_bench.py --gaussian-road)
+    # 2.0-2.7 for f): a sum of sinusoids of fixed amplitudes varies less from seed to seed than a Gaussian road of
+    # the same PSD, on which the same jackknife reads ~0.6-0.9 of the spread (bench/modal_id_bench.py, whose table (1)
+    # is on a Gaussian road: there the zeta spread at zeta 0.05 is 0.014-0.017, above the 0.01 asserted here on the
+    # fixed-amplitude road and above the 0.0106 Cramer-Rao bound of any estimator on a 60 s window: the bench's note)
     assert 0.5 <= z_ratio <= 2.5
     assert 0.5 <= f_ratio <= 3.0
 
@@ -171,6 +173,13 @@ def test_label_rule():
     assert label_modes([0.1, 3.0]) == [BOUNCE, PITCH]
     assert label_modes([0.5, 0.2]) == [PITCH, BOUNCE]  # both below 1: the more pitch-like one is pitch
     assert label_modes([2.0, 0.1, 0.7]) == [PITCH, BOUNCE, "other"]
+    # with the correlation shares, each side's label goes to the mode carrying the most (a spurious pole that
+    # stabilised beside the bounce mode is "other" even if its shape reads more vertical); one side only: as above
+    assert label_modes([2.0, 0.1, 0.7], shares=[0.5, 0.1, 0.4]) == [PITCH, "other", BOUNCE]
+    assert label_modes([2.0, 0.1, 0.7], shares=[0.5, 0.4, 0.1]) == [PITCH, BOUNCE, "other"]
+    assert label_modes([3.0, 1.5, 0.2], shares=[0.1, 0.5, 0.3]) == ["other", PITCH, BOUNCE]
+    assert label_modes([0.5, 0.2], shares=[0.1, 0.9]) == [PITCH, BOUNCE]
+    assert label_modes([0.1, 3.0], shares=[0.0, 1.0]) == [BOUNCE, PITCH]
 
 
 def test_one_window_well_under_100_ms():

@@ -96,14 +96,24 @@ def pitch_index(shape: NDArray[np.complex128], omega_rad_s: float, half_wheelbas
     return float(q / a)
 
 
-def label_modes(pitch_indices: list[float]) -> list[str]:
+def label_modes(pitch_indices: list[float], shares: list[float] | None = None) -> list[str]:
     """Labels for the physical modes of one window, ordered as ``pitch_indices``. The model's rule (index > 1:
     pitch); when that gives two modes one label (an IMU off the CG, a strongly coupled operating point), the two
-    most extreme indices take "pitch" (largest) and "bounce" (smallest); any further mode is "other"."""
+    most extreme indices take "pitch" (largest) and "bounce" (smallest); any further mode is "other". With
+    ``shares`` (each mode's share of the lag-1 correlation, ``Stabilisation.correlation_share``) and modes on both
+    sides of 1, each label goes to the side's mode that carries the most correlation instead: a spurious pole
+    that stabilised beside the bounce mode is then "other" even when its shape reads more vertical."""
     r = np.nan_to_num(np.asarray(pitch_indices, dtype=np.float64), nan=0.0)
     labels = [PITCH if x > 1.0 else BOUNCE for x in r]
     if len(labels) < 2 or (len(labels) == 2 and labels.count(PITCH) == 1):
         return labels
+    if shares is not None and 0 < labels.count(PITCH) < len(labels):
+        w = np.nan_to_num(np.asarray(shares, dtype=np.float64), nan=0.0)
+        out = [OTHER] * len(labels)
+        for label in (PITCH, BOUNCE):
+            side = [i for i, x in enumerate(labels) if x == label]
+            out[max(side, key=lambda i: w[i])] = label
+        return out
     order = np.argsort(r, kind="stable")
     labels = [OTHER] * len(labels)
     labels[int(order[-1])] = PITCH

@@ -22,10 +22,12 @@ Steps, for a window y (N samples x l channels: vertical specific force, pitch ra
    physical mode: its f and zeta are the medians over those orders. Spurious and noise poles do not stabilise.
 6. Uncertainty: the same estimate from each delete-a-block replicate of H (at each of the mode's stable orders the
    replicate's pole nearest the window's, the mean shift), jackknife variance (g-1)/g sum (x_j - mean)^2.
-   Measured (bench/modal_id_bench.py): 1.5-2.6 x the seed-to-seed spread on the simulator's road, 0.4-0.95 x on
-   a Gaussian road of the same PSD.
+   Measured (bench/modal_id_bench.py, 50 seeds, zeta 0.02-0.075): 1.6-2.7 x the seed-to-seed spread on the
+   simulator's fixed-amplitude road, 0.6-0.9 x on a Gaussian road of the same PSD (the honest case; 6 blocks read
+   0.85-0.95 x there, but 2.8 x on the fixed road, past test_ssi's bound).
 
-Labels: ``modes.label_modes`` (docs/model.md §7.10). Bad input never raises: the result carries a reason.
+Labels: ``modes.label_modes`` (docs/model.md §7.10; among several poles on one side of the rule, the one carrying
+the most correlation). Bad input never raises: the result carries a reason.
 """
 
 from __future__ import annotations
@@ -54,7 +56,8 @@ class ModalIdOptions:
     max_lag_s: float = 3.0  # 2p dt: the longest correlation lag used
     max_order: int = 30  # largest model order n (even; capped at (p - 1) l)
     min_order: int = 4
-    frequency_tol: float = 0.01  # relative change of f between consecutive orders
+    frequency_tol: float = 0.02  # relative change of f between consecutive orders (0.01 lost the bounce mode in 13 %
+    # of Gaussian-road windows at zeta 0.05, and more of those it read as damped: a zeta bias of -0.005, now -0.004)
     zeta_tol: float = 0.05  # relative change of zeta between consecutive orders ...
     zeta_tol_abs: float = 0.01  # ... or this absolute change, whichever is larger
     mac_min: float = 0.98  # modal assurance criterion between consecutive orders
@@ -62,6 +65,7 @@ class ModalIdOptions:
     min_share: float = 0.1  # a mode carries at least this share of the lag-1 correlation (white noise: ~1/sqrt(N))
     max_abs_zeta: float = 0.5  # poles damped more than this (or growing faster) are not modes
     n_blocks: int = 4  # blocks of the window for the jackknife uncertainty (more blocks inflate the order jitter)
+    replicate_frequency_tol: float = 0.03  # a replicate's pole matches the window's within this relative change of f
     min_duration_s: float = 10.0  # shorter windows give a reason, not a result
     wheelbase_m: float = REFERENCE_WHEELBASE_M  # L for the bounce/pitch label (docs/model.md §7.10)
     accel_channel: int = 0  # the vertical specific force column (m/s^2)
@@ -234,8 +238,8 @@ def _clusters(diagram: list[_Poles], flags: list[NDArray[np.bool_]], o: ModalIdO
 def _replicate(sub: _Subspace, diagram: list[_Poles], c: _Cluster, orders: list[int], dt: float,
                o: ModalIdOptions) -> tuple[float, float]:
     """A jackknife replicate of a mode: at each of its stable orders the replicate's pole nearest the window's pole
-    there (within 3 frequency_tol in f and half its zeta, or 0.02); the replicate's estimate is the window's plus
-    the mean shift over the orders matched (NaN if fewer than a third match)."""
+    there (within replicate_frequency_tol in f and half its zeta, or 0.02); the replicate's estimate is the window's
+    plus the mean shift over the orders matched (NaN if fewer than a third match)."""
     df, dz = [], []
     for k, j in zip(c.orders, c.pole_index):
         f0, z0 = diagram[k].frequency_hz[j], diagram[k].zeta[j]
@@ -243,7 +247,8 @@ def _replicate(sub: _Subspace, diagram: list[_Poles], c: _Cluster, orders: list[
         if r.frequency_hz.size == 0:
             continue
         i = int(np.argmin(np.abs(r.frequency_hz - f0) / f0 + np.abs(r.zeta - z0)))
-        if abs(r.frequency_hz[i] - f0) <= 3 * o.frequency_tol * f0 and abs(r.zeta[i] - z0) <= max(0.5 * abs(z0), 0.02):
+        near_f = abs(r.frequency_hz[i] - f0) <= o.replicate_frequency_tol * f0
+        if near_f and abs(r.zeta[i] - z0) <= max(0.5 * abs(z0), 0.02):
             df.append(r.frequency_hz[i] - f0)
             dz.append(r.zeta[i] - z0)
     if len(df) < max(2, len(c.orders) // 3):
@@ -354,7 +359,7 @@ def identify_modes(samples: ArrayLike, rate_hz: float | None = None, *, t_s: Arr
                                                       frequency_spread_hz=float(np.ptp(f_all)),
                                                       zeta_spread=float(np.ptp(z_all)),
                                                       correlation_share=c.share)))
-    labels = label_modes(indices) if l >= 2 else ["other"] * len(modes)
+    labels = label_modes(indices, [c.share for c in clusters]) if l >= 2 else ["other"] * len(modes)
     result = tuple(ObservedMode(label=lab, **m) for lab, m in zip(labels, modes))
     return ModalEstimate(modes=result, reason="", duration_s=duration, rate_hz=rate_hz, analysis_rate_hz=fs,
                          channels=l, orders_tried=tuple(orders), elapsed_s=time.perf_counter() - t0)

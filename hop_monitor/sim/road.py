@@ -4,7 +4,10 @@ ISO 8608 (docs/model.md §9 "Road"): the one-sided displacement PSD of a road cl
 G_d(n) = G_d(n0) (n / n0)^-2, n0 = 0.1 cycle/m, n in cycles/m. A profile is synthesised as a sum of
 sinusoids, one per spatial-frequency bin n_k of a uniform grid in the band, with amplitude
 sqrt(2 G_d(n_k) dn) and a phase drawn from a seeded ``numpy.random.Generator``: each sinusoid carries
-power G_d(n_k) dn, so the profile's PSD is G_d over the band. The sum is evaluated exactly on a
+power G_d(n_k) dn, so the profile's PSD is G_d over the band. With ``amplitudes="rayleigh"`` each amplitude is
+also multiplied by a Rayleigh variate r with E r^2 = 1 (drawn after the phases, from the same generator): the same
+expected PSD, but a Gaussian road, whose power per bin scatters as chi^2 with 2 degrees of freedom, where the
+fixed-amplitude sum's is exact (it varies less from seed to seed). The sum is evaluated exactly on a
 uniform grid with one inverse real FFT; a shift of the profile (the rear axle, L = a + b behind the
 front) is a phase factor per bin, so the rear input is exactly the front's delayed by L / V.
 Elevation u is up positive (docs/model.md §9); ``rate`` columns are du/dt along the truck's path.
@@ -21,14 +24,15 @@ from numpy.typing import NDArray
 
 from ..errors import ConfigError
 
-__all__ = ["ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "RoadSpectrum", "RoadProfile",
-           "RoadInput", "time_grid", "displacement_psd_m3", "road_spectrum", "iso8608_profile", "iso8608_road", "zero_road",
-           "step_road"]
+__all__ = ["ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "AMPLITUDES", "RoadSpectrum",
+           "RoadProfile", "RoadInput", "time_grid", "displacement_psd_m3", "road_spectrum", "iso8608_profile",
+           "iso8608_road", "zero_road", "step_road"]
 
 # Geometric-mean G_d(n0) per class, m^3 (docs/model.md §9: 16e-6 for A, x4 per class).
 ROAD_CLASSES: dict[str, float] = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
 REFERENCE_SPATIAL_FREQUENCY_CPM = 0.1  # n0, cycles/m
 DEFAULT_BAND_CPM = (0.01, 10.0)  # synthesis band, cycles/m (docs/model.md §9)
+AMPLITUDES = ("fixed", "rayleigh")  # the sinusoids' amplitudes: sqrt(2 G_d dn) exactly, or times a Rayleigh variate
 
 
 def _class_level(road_class: str) -> float:
@@ -55,7 +59,7 @@ class RoadSpectrum:
     road_class: str
     spacing_cpm: float  # dn, cycles/m
     bin_index: NDArray[np.int64]  # k: n_k = k dn
-    amplitude_m: NDArray[np.float64]  # sqrt(2 G_d(n_k) dn)
+    amplitude_m: NDArray[np.float64]  # sqrt(2 G_d(n_k) dn) (times a Rayleigh variate for a Gaussian road)
     phase_rad: NDArray[np.float64]
 
     @property
@@ -82,11 +86,15 @@ class RoadSpectrum:
 
 
 def road_spectrum(road_class: str, length_m: float, step_m: float, rng: np.random.Generator | int | None,
-                  band_cpm: tuple[float, float] = DEFAULT_BAND_CPM) -> tuple[RoadSpectrum, int]:
+                  band_cpm: tuple[float, float] = DEFAULT_BAND_CPM, *,
+                  amplitudes: str = "fixed") -> tuple[RoadSpectrum, int]:
     """The sinusoids of a class's profile on a grid of ``step_m`` covering at least ``length_m``, and the grid's
     FFT length. Bins: the grid's frequencies inside ``band_cpm`` and below its Nyquist frequency 1/(2 step)
-    (content above it cannot be sampled; the upper band edge is then the Nyquist frequency)."""
+    (content above it cannot be sampled; the upper band edge is then the Nyquist frequency). ``amplitudes``:
+    "fixed" (the default) or "rayleigh" (a Gaussian road: module docstring); the phases are the same either way."""
     level = _class_level(road_class)
+    if amplitudes not in AMPLITUDES:
+        raise ConfigError(f"road amplitudes {amplitudes!r}: expected one of {', '.join(AMPLITUDES)}")
     lo, hi = band_cpm
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
         raise ConfigError(f"road band {band_cpm} cycles/m: expected 0 < low < high")
@@ -101,6 +109,8 @@ def road_spectrum(road_class: str, length_m: float, step_m: float, rng: np.rando
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     phase = gen.uniform(0.0, 2.0 * np.pi, size=k.size)
     amplitude = np.sqrt(2.0 * level * (k * dn / REFERENCE_SPATIAL_FREQUENCY_CPM) ** -2.0 * dn)
+    if amplitudes == "rayleigh":  # r = sqrt(-ln(1 - U)), U uniform on [0, 1): Rayleigh with E r^2 = 1
+        amplitude = amplitude * np.sqrt(-np.log1p(-gen.uniform(size=k.size)))
     return RoadSpectrum(road_class=str(road_class).strip().upper(), spacing_cpm=dn, bin_index=k,
                         amplitude_m=amplitude, phase_rad=phase), n_fft
 
@@ -115,9 +125,10 @@ class RoadProfile:
 
 
 def iso8608_profile(road_class: str, length_m: float, step_m: float, seed: np.random.Generator | int | None = 0,
-                    band_cpm: tuple[float, float] = DEFAULT_BAND_CPM) -> RoadProfile:
-    """An ISO 8608 profile of ``road_class`` sampled every ``step_m`` over ``length_m`` (seeded, reproducible)."""
-    spectrum, _ = road_spectrum(road_class, length_m, step_m, seed, band_cpm)
+                    band_cpm: tuple[float, float] = DEFAULT_BAND_CPM, *, amplitudes: str = "fixed") -> RoadProfile:
+    """An ISO 8608 profile of ``road_class`` sampled every ``step_m`` over ``length_m`` (seeded, reproducible;
+    ``amplitudes``: ``road_spectrum``'s)."""
+    spectrum, _ = road_spectrum(road_class, length_m, step_m, seed, band_cpm, amplitudes=amplitudes)
     n_points = int(math.floor(length_m / step_m + 1e-9)) + 1
     return RoadProfile(s_m=np.arange(n_points) * step_m, elevation_m=spectrum.on_grid(n_points, step_m),
                        spectrum=spectrum)
@@ -157,9 +168,10 @@ def time_grid(duration_s: float, rate_hz: float) -> NDArray[np.float64]:
 
 def iso8608_road(road_class: str, speed_mps: float, wheelbase_m: float, duration_s: float, rate_hz: float,
                  seed: np.random.Generator | int | None = 0,
-                 band_cpm: tuple[float, float] = DEFAULT_BAND_CPM) -> RoadInput:
+                 band_cpm: tuple[float, float] = DEFAULT_BAND_CPM, *, amplitudes: str = "fixed") -> RoadInput:
     """What the axles of a truck at ``speed_mps`` see on an ISO 8608 road: the front at s = V t, the rear at
-    s = V t - L (so exactly the front's input delayed by L / V); temporal frequency f = n V."""
+    s = V t - L (so exactly the front's input delayed by L / V); temporal frequency f = n V. ``amplitudes``:
+    "fixed" or "rayleigh" (a Gaussian road: ``road_spectrum``)."""
     if not (speed_mps > 0.0 and math.isfinite(speed_mps)):
         raise ConfigError(f"speed {speed_mps:g} m/s: a road input needs a positive speed (the rear axle sees the "
                           "front's road L / V later)")
@@ -168,7 +180,8 @@ def iso8608_road(road_class: str, speed_mps: float, wheelbase_m: float, duration
     t = time_grid(duration_s, rate_hz)
     step = speed_mps / rate_hz
     # the grid covers the rear's stretch too (from s = -L), so the periodic sum never repeats within the run
-    spectrum, _ = road_spectrum(road_class, speed_mps * t[-1] + wheelbase_m + step, step, seed, band_cpm)
+    spectrum, _ = road_spectrum(road_class, speed_mps * t[-1] + wheelbase_m + step, step, seed, band_cpm,
+                                amplitudes=amplitudes)
     n = t.size
     front = spectrum.on_grid(n, step)
     rear = spectrum.on_grid(n, step, shift_m=wheelbase_m)
@@ -176,7 +189,8 @@ def iso8608_road(road_class: str, speed_mps: float, wheelbase_m: float, duration
     rear_rate = speed_mps * spectrum.on_grid(n, step, shift_m=wheelbase_m, derivative=True)
     return RoadInput(t_s=t, front_m=front, rear_m=rear, front_rate_mps=front_rate, rear_rate_mps=rear_rate,
                      rear_delay_s=wheelbase_m / speed_mps,
-                     description=f"ISO 8608 class {spectrum.road_class}, {band_cpm[0]:g}-"
+                     description=("Gaussian " if amplitudes == "rayleigh" else "")
+                                 + f"ISO 8608 class {spectrum.road_class}, {band_cpm[0]:g}-"
                                  f"{min(band_cpm[1], 0.5 / step):g} cycle/m")
 
 
