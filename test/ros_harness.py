@@ -50,7 +50,8 @@ class Harness:
         self.ex.add_node(self.node)
         self.ex.add_node(self.drv)
         self.t = 1000.0
-        self.wait_for(lambda: all(p.get_subscription_count() > 0 for p in self.pub.values())
+        read = {ch.name for ch in INPUTS if ch.from_topic(dict(overrides or {}))}  # not fixed, not from the IMU
+        self.wait_for(lambda: all(p.get_subscription_count() > 0 for k, p in self.pub.items() if k in read)
                       and (not sim_time or self.pub_clock.get_subscription_count() > 0)
                       and self.drv.count_publishers(f"{base}/margin") > 0, what="discovery")
 

@@ -171,7 +171,7 @@ def test_stable_truck_ok_with_the_models_frequencies():
             assert last[label]["hop"] == 0.0
         st = d.observed_statuses()[-1]
         assert st.level == bytes([DiagnosticLevel.OK]), st.message
-        assert st.message.startswith("observed bounce") and "agree with the model" in st.message
+        assert st.message.startswith("observed bounce") and ": agrees" in st.message
         assert kv(st)["state"] == "OK"
     finally:
         d.close()
@@ -259,12 +259,33 @@ def test_clock_jump_back_starts_a_new_window():
         assert d.h.node.tracker.counts.accepted == 100
         d.h.clock(d.h.t - 20.0)
         d.h.wait_for(lambda: d.h.node.monitor.clock_resets == 1, what="reset")
-        d.sent = 0
         d.run(1.5, stamped(d, record_messages(sim, -19.0)[:100]))
         d.h.settle()
-        c = d.h.node.tracker.counts
-        assert c.accepted == 100 and c.rejected["out_of_order"] == 0
+        c = d.h.node.tracker.counts  # the counts go on across the jump; the window starts again
+        assert c.accepted == 200 and c.rejected["out_of_order"] == 0
         st = d.observed_statuses()[-1]
-        assert kv(st)["imu_accepted"] == "100" and kv(st)["imu_rejected_out_of_order"] == "0"
+        assert kv(st)["imu_accepted"] == "200" and kv(st)["imu_rejected_out_of_order"] == "0"
+        assert float(kv(st)["window_s"]) < 1.5  # only the samples after the jump
+    finally:
+        d.close()
+
+
+def test_a_truck_with_only_speed_and_an_imu_is_monitored():
+    """input.payload_source fixed and input.grade_source imu: no subscription on /grade or /payload, the grade from
+    the IMU's longitudinal specific force (8 m/s steady on -8 %: f_x = g sin beta), the payload the parameter's."""
+    from hop_monitor.model.truck import GRAVITY_MPS2
+    beta = math.atan(-0.08)
+    d = ImuDrive({"input.payload_source": "fixed", "input.payload_fixed_t": 227.0, "input.grade_source": "imu"},
+                 (8.0, 0.0, 0.0))
+    try:
+        assert d.h.pub["grade"].get_subscription_count() == 0 and d.h.pub["payload"].get_subscription_count() == 0
+        f = (GRAVITY_MPS2 * math.sin(beta), 0.0, GRAVITY_MPS2 * math.cos(beta))
+        d.run(4.0, [(k / RATE_HZ, imu_msg(0.0, f, (0.0, 0.0, 0.0))) for k in range(int(4.0 * RATE_HZ))])
+        r = d.h.node.last_result
+        assert r.verdict.name != "STALE" and r.payload_kg == 227000.0, r.message
+        assert abs(math.tan(r.grade_rad) - (-0.08)) < 0.005, math.tan(r.grade_rad)
+        grade, payload = r.inputs[1], r.inputs[2]
+        assert int(grade.level) == 0 and grade.message.startswith("fresh")
+        assert payload.message.startswith("fixed at 227 t")
     finally:
         d.close()

@@ -140,7 +140,7 @@ def test_results_bag_statuses_carry_the_offline_node_name(tmp_path):
         r.close()
     names = {st.name for arr in diag for st in arr.status}
     assert names == {"/hop_monitor: power hop", "/hop_monitor: input /speed", "/hop_monitor: input /grade",
-                     "/hop_monitor: input /payload"}
+                     "/hop_monitor: input /payload", "/hop_monitor: observed modes"}  # the bag has /imu
 
 
 @pytest.mark.ros
@@ -158,9 +158,9 @@ def test_two_monitors_never_share_a_status_name(harness):
         h.settle()
         names = {st.name for arr in h.out["diagnostics"] for st in arr.status}
         mine = {f"/truck7/hop_monitor: {w}" for w in ("power hop", "input /truck7/speed", "input /truck7/grade",
-                                                      "input /truck7/payload")}
+                                                      "input /truck7/payload", "observed modes")}
         theirs = {f"/truck8/hop_monitor: {w}" for w in ("power hop", "input /truck8/speed", "input /truck8/grade",
-                                                        "input /truck8/payload")}
+                                                        "input /truck8/payload", "observed modes")}
         assert names == mine | theirs
         assert h.status("/truck7/hop_monitor: power hop").level == bytes([DiagnosticLevel.OK])
         assert h.status("/truck8/hop_monitor: power hop").level == bytes([DiagnosticLevel.STALE])  # no inputs
@@ -186,7 +186,7 @@ def test_destroying_the_node_publishes_every_status_stale_with_numbers_cleared(h
     h.run(1.2, 11.1, -10.0, 227.0)
     h.settle()
     before = {st.name for st in h.out["diagnostics"][-1].status}
-    assert len(before) == 4 and all(_numeric(v) for v in kv(h.status()).values() if v[:1].isdigit())
+    assert len(before) == 5 and all(_numeric(v) for v in kv(h.status()).values() if v[:1].isdigit())
     n = len(h.out["diagnostics"])
     h.ex.remove_node(h.node)
     h.node.destroy_node()
@@ -270,7 +270,8 @@ def test_sigterm_sends_every_status_stale():
         lis.spin_until(lambda: any("monitor stopped" in st.message for st in lis.statuses()), 5, "final statuses")
         final = next(arr for arr in reversed(lis.diag) if any("monitor stopped" in st.message for st in arr.status))
         assert {st.name for st in final.status} == {"/hop_monitor: power hop", "/hop_monitor: input /speed",
-                                                    "/hop_monitor: input /grade", "/hop_monitor: input /payload"}
+                                                    "/hop_monitor: input /grade", "/hop_monitor: input /payload",
+                                                    "/hop_monitor: observed modes"}
         for st in final.status:
             assert st.level == bytes([DiagnosticLevel.STALE]) and "SIGTERM" in st.message
             assert all(v == "nan" for v in kv(st).values() if _numeric(v))

@@ -62,7 +62,7 @@ def test_a_stable_truck_is_observed_at_its_model_frequencies_and_agrees(stable):
         assert row.predicted_frequency_hz == pytest.approx(m.frequency_hz) and row.predicted_zeta == pytest.approx(m.zeta)
         assert not row.hop and not row.disagrees and row.disagreeing_s == 0.0
     assert not last.hop_detected and not last.out_of_calibration
-    assert "agree with the model" in last.message()
+    assert last.message().startswith("observed bounce") and last.message().count(": agrees") == 2
 
 
 def test_a_wrong_model_is_out_of_calibration_only_after_the_hold_time(stable):

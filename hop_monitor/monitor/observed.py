@@ -173,9 +173,19 @@ class ObservedModes:
                              f"predicted {format_number(m.predicted_zeta, _G3)} for {m.disagreeing_s:.0f} s")
             return "model out of calibration: " + "; ".join(parts)
         if self.state is ObservedState.OK:
-            return "observed " + ", ".join(
-                f"{m.label} {format_number(m.frequency_hz, _G3)} Hz zeta {format_number(m.zeta, _G3)}"
-                for m in self.modes if math.isfinite(m.zeta)) + " (agree with the model)"
+            parts = []
+            for m in self.modes:
+                if not math.isfinite(m.zeta):
+                    continue
+                if not math.isfinite(m.predicted_zeta):
+                    verdict = "no prediction to compare"
+                elif m.disagrees:
+                    verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: differs for {m.disagreeing_s:.0f} s"
+                else:
+                    verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: agrees"
+                parts.append(f"{m.label} {format_number(m.frequency_hz, _G3)} Hz zeta {format_number(m.zeta, _G3)} "
+                             f"({verdict})")
+            return "observed " + ", ".join(parts)
         if self.state is ObservedState.NO_DATA:
             return f"no IMU data on {imu_topic} (observed modes start when it arrives)"
         return f"{'STALE: ' if self.state is ObservedState.STALE else ''}{self.state.value}: {self.reason}"
@@ -206,6 +216,8 @@ class ImuTracker:
                  modal_options: ModalIdOptions | None = None, envelope_options: EnvelopeOptions = EnvelopeOptions()):
         self.settings = settings
         self._rotation = Rotation.from_quat(settings.mount_rotation_xyzw)
+        m = self._rotation.as_matrix()
+        self._matrix = None if np.allclose(m, np.eye(3), rtol=0.0, atol=1e-15) else m  # identity: no rotation
         self._modal = modal_options or ModalIdOptions(wheelbase_m=settings.wheelbase_m)
         self._envelope = envelope_options
         capacity = int(settings.window_s * 1000.0) + 16  # up to 1 kHz
@@ -235,9 +247,14 @@ class ImuTracker:
             self._t.clear()
             self._y.clear()
             self._gaps += 1
-        ab, wb = self._rotation.apply(a), self._rotation.apply(w)  # into base_link (x fwd, y left, z up)
+        r = self._matrix  # into base_link (x fwd, y left, z up): f_z, and the model's pitch rate theta' = -omega_y
+        if r is None:
+            fz, q = float(a[2]), -float(w[1])
+        else:
+            fz = float(r[2, 0] * a[0] + r[2, 1] * a[1] + r[2, 2] * a[2])
+            q = -float(r[1, 0] * w[0] + r[1, 1] * w[1] + r[1, 2] * w[2])
         self._t.append(float(stamp_s))
-        self._y.append((float(ab[2]), float(-wb[1])))  # f_z; the model's pitch rate theta' (nose up) = -omega_y
+        self._y.append((fz, q))
         self._accepted += 1
         return None
 
@@ -272,9 +289,24 @@ class ImuTracker:
             self._t.clear()
             self._y.clear()
             idx, ta = idx[first:], ta[first:]
-        ab, wb = self._rotation.apply(a[idx]), self._rotation.apply(w[idx])
+        a, w, r = a[idx], w[idx], self._matrix  # as ``feed`` computes them, operation for operation
+        if r is None:
+            fz, q = a[:, 2], -w[:, 1]
+        else:
+            fz = r[2, 0] * a[:, 0] + r[2, 1] * a[:, 1] + r[2, 2] * a[:, 2]
+            q = -(r[1, 0] * w[:, 0] + r[1, 1] * w[:, 1] + r[1, 2] * w[:, 2])
         self._t.extend(ta.tolist())
-        self._y.extend(zip(ab[:, 2].tolist(), (-wb[:, 1]).tolist()))
+        self._y.extend(zip(fz.tolist(), q.tolist()))
+
+    def clock_jumped_back(self) -> None:
+        """A backward clock jump (a looped bag): a new window and new predictions; the counts go on."""
+        self._t.clear()
+        self._y.clear()
+        for label in OBSERVED_LABELS:
+            self._pred[label] = _Prediction()
+            self._disagree_since[label] = None
+        self._last_prediction_s = None
+        self._last_hop = None
 
     def _reject(self, reason: str) -> str:
         self._rejected[reason] += 1
@@ -323,7 +355,7 @@ class ImuTracker:
         keep = t > t[-1] - s.window_s
         t = t[keep]
         span = float(t[-1] - t[0]) if t.size > 1 else 0.0
-        if span < s.min_window_s:
+        if span < s.min_window_s - s.max_gap_s:  # (the window holds a little less than window_s: some slack)
             return self._result(now_s, ObservedState.FILLING, f"{span:.0f} of {s.min_window_s:.0f} s", pred, t0,
                                 span=span)
         rate = (t.size - 1) / span

@@ -49,7 +49,7 @@ from ..errors import ConfigError
 from ..monitor import (BACKWARD_JUMP_S, IMU_INPUT, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel,
                        MessageForm, Monitor, MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text,
                        status_name, stopped_message)
-from ..monitor.observed import ImuTracker, ObservedModes, ObserveSettings
+from ..monitor import ImuGrade, ImuTracker, ObservedModes, ObserveSettings, predicted_modes
 from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
 from ..model.stability import DiagnosticLevel, StabilityClass
@@ -199,9 +199,15 @@ class HopMonitorNode(Node):
 
         # ---- inputs: each subscription gets its own profile object (ros.qos: rclpy applies
         # qos_overrides.* in place)
+        # an input fixed by a parameter, or the grade from the IMU, has no subscription (input.*_source)
+        self._imu_grade = (ImuGrade(ObserveSettings.from_params(params).mount_rotation_xyzw)
+                           if params["input.grade_source"] == "imu" else None)
         for channel in INPUTS:
-            self._subscribe(channel, params)
+            if channel.from_topic(params):
+                self._subscribe(channel, params)
         self._input_topics = {ch.name: self.resolve_topic_name(ch.topic) for ch in INPUTS}
+        if self._imu_grade is not None:
+            self._input_topics["grade"] = self.resolve_topic_name(IMU_INPUT.topic) + " (imu)"
 
         # ---- outputs
         outputs = [_Output(ch, self.create_publisher(message_class(ch.msgtype), ch.topic, qos_profile(ch.qos)),
@@ -220,9 +226,11 @@ class HopMonitorNode(Node):
         if self.observe_settings.enabled:
             self.tracker = ImuTracker(self.observe_settings)
             self.imu_topic = status_topics[IMU_INPUT.name] = self.resolve_topic_name(IMU_INPUT.topic)
+        if self.tracker is not None or self._imu_grade is not None:
             self._observe_group = MutuallyExclusiveCallbackGroup()
             self.create_subscription(message_class(IMU_INPUT.msgtype), IMU_INPUT.topic, self.feed_imu,
                                      **subscription_qos(IMU_INPUT.qos), callback_group=self._observe_group)
+        if self.tracker is not None:
             self._observe_timer = self.create_timer(self.observe_settings.update_period_s, self._observe,
                                                     callback_group=self._observe_group)
         self._output_context = OutputContext(node_name=self.fqn, hardware_id=self.truck.id,
@@ -274,11 +282,16 @@ class HopMonitorNode(Node):
     def _feed_now(self, name: str, value: float) -> None:
         now = self.now_s()
         self.monitor.feed(name, now, value, now)
+        if name == "speed" and self._imu_grade is not None:
+            self._imu_grade.feed_speed(now, value)
 
     def _feed_stamped(self, name: str, stamp_s: float, value: float) -> None:
         """``stamp_s``: header.stamp in seconds; 0 (unset) means the time of receipt."""
         now = self.now_s()
-        self.monitor.feed(name, stamp_s if stamp_s > 0 else now, value, now)
+        stamp_s = stamp_s if stamp_s > 0 else now
+        self.monitor.feed(name, stamp_s, value, now)
+        if name == "speed" and self._imu_grade is not None:
+            self._imu_grade.feed_speed(stamp_s, value)
 
     def feed_imu(self, msg) -> None:
         """One sensor_msgs/Imu to the tracker (stamp: header.stamp, 0 = the time of receipt). It judges the
@@ -286,7 +299,14 @@ class HopMonitorNode(Node):
         reaches the margin path."""
         stamp_s = MessageForm.stamp_s(msg)
         a, w = msg.linear_acceleration, msg.angular_velocity
-        self.tracker.feed(stamp_s if stamp_s > 0 else self.now_s(), (a.x, a.y, a.z), (w.x, w.y, w.z))
+        now = self.now_s()
+        stamp_s = stamp_s if stamp_s > 0 else now
+        if self.tracker is not None:
+            self.tracker.feed(stamp_s, (a.x, a.y, a.z), (w.x, w.y, w.z))
+        if self._imu_grade is not None:  # input.grade_source: imu (monitor.imu_grade)
+            g = self._imu_grade.feed_imu(stamp_s, (a.x, a.y, a.z))
+            if g is not None:
+                self.monitor.feed("grade", g.stamp_s, g.grade_rad, now)
 
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, changes: Sequence[rclpy.parameter.Parameter]) -> SetParametersResult:
@@ -313,7 +333,7 @@ class HopMonitorNode(Node):
             self.monitor.clock_jumped_back(self.now_s())
             self.timer.reset()
             if self.tracker is not None:  # a new window: the old one's stamps would reject every new sample
-                self.tracker = ImuTracker(self.observe_settings)
+                self.tracker.clock_jumped_back()
                 self.tracker.update(self.now_s())
                 self._observe_timer.reset()
             self.get_logger().warning(f"clock jumped back {-jump.delta.nanoseconds * 1e-9:.2f} s: filters and "
@@ -331,12 +351,8 @@ class HopMonitorNode(Node):
         r = self.monitor.step(now_s)
         tracker = self.tracker
         if tracker is not None:
-            if r.verdict <= _UNSTABLE:
-                labelled: dict[str, tuple[float, float]] = {}
-                for m in r.modes:  # least damped first: the first of a label is its prediction
-                    if m.label not in labelled:
-                        labelled[m.label] = (m.frequency_hz, m.zeta)
-                tracker.feed_prediction(r.time_s, labelled)
+            if r.verdict <= _UNSTABLE and tracker.prediction_due(r.time_s):  # as the replay (observe_recording)
+                tracker.feed_prediction(r.time_s, predicted_modes(r.modes))
             r.observed = tracker.latest
         self.last_result = r
         self.publish_result(r)
