@@ -22,7 +22,7 @@ from __future__ import annotations
 from ..lazy import lazy_exports
 
 _PUBLIC = {
-    "road": ("ROAD_CLASSES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "RoadSpectrum", "RoadProfile",
+    "road": ("ROAD_CLASSES", "AMPLITUDES", "REFERENCE_SPATIAL_FREQUENCY_CPM", "DEFAULT_BAND_CPM", "RoadSpectrum", "RoadProfile",
              "RoadInput", "time_grid", "displacement_psd_m3", "road_spectrum", "iso8608_profile", "iso8608_road",
              "zero_road", "step_road"),
     "response": ("TyreTerms", "TruckModel", "Response", "truck_model", "passive_model", "simulate", "settled_state",
