@@ -22,7 +22,8 @@ done
 # rosbag2's .db3.zstd, which only ros2 bag and rosbags read); all of bags/ stays under 5 MiB
 hop-monitor synth haul_cycle --out synth/haul_cycle_sqlite3 --storage sqlite3 --seed 0 --rate-hz 10 --no-imu --overwrite
 # live node on the synthetic publisher, recorded through ROS (sim time, 10x): inputs, /imu and outputs
-hop-monitor record --out live/steep_loaded_descent --scenario steep_loaded_descent --speedup 10 --compress --overwrite
+# (the steep descent without /imu: its IMU would be synth/steep_loaded_descent's, and bags/ would pass 5 MiB)
+hop-monitor record --out live/steep_loaded_descent --scenario steep_loaded_descent --speedup 10 --compress --no-imu --overwrite
 hop-monitor record --out live/unstable --scenario unstable --speedup 10 --compress --overwrite
 fi
 # expected summaries of the offline replay (test/test_bags.py compares against these)

@@ -123,6 +123,8 @@ def _check_args(args: argparse.Namespace) -> str | None:
     if args.command == "synth" and args.duration is not None and args.duration * args.rate_hz > MAX_SYNTH_SAMPLES:
         return (f"--duration {args.duration:g} s at --rate-hz {args.rate_hz:g} is "
                 f"{args.duration * args.rate_hz:,.0f} samples per topic: beyond the limit of {MAX_SYNTH_SAMPLES:,}")
+    if args.command == "record" and args.no_imu and not args.scenario:
+        return "--no-imu applies to --scenario (the live demo's publisher); a plain record takes what is published"
     if args.command == "synth" and args.duration is not None and not args.no_imu:
         from .sim import IMU_RATE_HZ
         if args.duration * IMU_RATE_HZ > MAX_SYNTH_SAMPLES:
@@ -369,6 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the node's namespace (without --scenario): records "
                          + ", ".join(f"NS/{ch.topic}" for ch in INPUTS) + ", NS/hop_monitor/* and "
                          + " ".join(ch.topic for ch in OUTPUTS if ch.topic.startswith("/")))
+    rc.add_argument("--no-imu", action="store_true", help="with --scenario: the publisher sends no /imu")
     rc.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     rc.add_argument("--overwrite", action="store_true")
     rc.add_argument("--compress", action="store_true", help="MCAP zstd chunk compression (sqlite3: .db3.zstd file compression)")
@@ -519,7 +522,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         from .bags import SCENARIOS
         info = record_live_demo(args.out, scenario=args.scenario, speedup=args.speedup, storage=args.storage,
                                 overrides=dict(SCENARIOS[args.scenario].overrides), overwrite=args.overwrite,
-                                compress=args.compress)
+                                compress=args.compress, imu=not args.no_imu)
         what = "messages of the live node"
     else:
         from .ros.play_record import record_topics

@@ -211,7 +211,7 @@ def test_synth_mcap_opens_with_both_readers(tmp_path, compress):
     msgs = assert_mcap_bag(bag, compressed=compress)
     assert {m[0] for m in msgs} == {"/speed", "/grade", "/payload", "/imu"}
     # the noisy scenario has NaN and inf readings: they survive both decoders
-    values = [m[3]["data"] for m in msgs]
+    values = [m[3]["data"] for m in msgs if m[0] != "/imu"]
     assert any(math.isnan(v) for v in values) or any(math.isinf(v) for v in values)
 
 

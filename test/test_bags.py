@@ -225,9 +225,10 @@ def test_results_bag_holds_inputs_and_outputs_with_qos(tmp_path):
 
 
 # sha256 over (topic, bag time, CDR bytes) of every message of the results bag of a shipped bag, as the
-# code before the bags package was split wrote it; it changes only with the expected summaries (a model change)
-RESULTS_BAG_DIGESTS = {"synth/steep_loaded_descent": (12219, "4bd855344e625f4c9ec81fe9decc44ecaaead9345561198b0c39aa804dfdffe7"),
-                       "live/unstable": (10558, "737f232d55d0b876ff055a01fa7d21b33a10ee705f64a3e954d67ce56d3b4bcc")}
+# code before the bags package was split wrote it (and, since issue 14, with the IMU's observed modes); it
+# changes only with the expected summaries (a model change)
+RESULTS_BAG_DIGESTS = {"synth/steep_loaded_descent": (12275, "a13f5b7b5bfb8d512b00a1de0b0e6634b15e1d6ba252e459553ec80f8535a000"),
+                       "live/unstable": (10600, "a6aa2852e422392a2654aa9394e6e2a047ae3f97ee0579866e9f32730522b558")}
 
 
 @pytest.mark.parametrize("name", sorted(RESULTS_BAG_DIGESTS))

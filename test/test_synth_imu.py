@@ -181,7 +181,7 @@ def test_synth_bag_imu_decodes_at_100_hz_in_imu_link_and_leaves_the_telemetry_al
     assert np.diag(np.array(msgs[0].orientation_covariance).reshape(3, 3)).min() > 0
 
 
-@pytest.mark.parametrize("name", ["synth/unstable", "live/steep_loaded_descent"])
+@pytest.mark.parametrize("name", ["synth/unstable", "live/unstable"])
 def test_shipped_bags_imu_opens_with_the_mcap_library_too(name):
     """The independent reader (mcap + mcap-ros2-support) decodes the shipped /imu as rosbags does."""
     path = next((REPO / "bags" / name).glob("*.mcap"))

@@ -192,8 +192,8 @@ class ObservedModes:
 
     def values(self) -> dict[str, str]:
         out = {"state": self.state.name, "window_s": f"{self.window_s:.1f}", "imu_rate_hz": f"{self.rate_hz:.1f}",
-               "imu_accepted": str(self.counts.accepted), "imu_gaps": str(self.counts.gaps),
-               "update_ms": f"{self.elapsed_s * 1e3:.1f}"}
+               "imu_accepted": str(self.counts.accepted), "imu_gaps": str(self.counts.gaps)}
+        # (no wall time here: a replay's results must not depend on the machine; bench/node_bench.py times updates)
         out.update({f"imu_rejected_{k}": str(v) for k, v in self.counts.rejected.items()})
         for m in self.modes:
             for name in ("frequency_hz", "frequency_std_hz", "zeta", "zeta_std", "envelope_growth_per_s",

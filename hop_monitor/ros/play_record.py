@@ -222,9 +222,10 @@ def record(out: str | Path, *, duration_s: float, topics: Sequence[RecordTopic] 
 
 def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int = 0, speedup: float = 5.0,
                      storage: str = "mcap", overrides: dict[str, float] | None = None, overwrite: bool = False,
-                     rate_hz: float = 10.0, compress: bool = False) -> dict:
+                     rate_hz: float = 10.0, compress: bool = False, imu: bool = True) -> dict:
     """Run hop_monitor_node (own process, sim time) on the scenario publisher and record its input and
     output topics through ROS into a bag, stamped with sim time (the bag replays in scenario time).
+    ``imu`` False: the publisher sends no /imu (the node then says it has none).
     SIGINT/SIGTERM end it early with the bag closed normally, as ``record``; returns ``record``'s stats."""
     from rclpy.signals import SignalHandlerOptions
 
@@ -235,7 +236,7 @@ def record_live_demo(out: str | Path, *, scenario: str = "haul_cycle", seed: int
         proc = spawn_node(*[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")])
         ctx = rclpy.Context()
         rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)  # ours stop the loops instead
-        pub = TelemetryPublisher(scenario, seed=seed, context=ctx, rate_hz=rate_hz)
+        pub = TelemetryPublisher(scenario, seed=seed, context=ctx, rate_hz=rate_hz, imu=imu)
         rec_node = rclpy.create_node("hop_monitor_recorder", context=ctx,
                                      parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
         ex = rclpy.executors.SingleThreadedExecutor(context=ctx)

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 110019632620
+    nanoseconds: 110001168650
   starting_time:
     nanoseconds_since_epoch: 1000000000000
-  message_count: 18882
+  message_count: 12223
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-      message_count: 8500
+      message_count: 0
     - topic_metadata:
         name: /hop_monitor/margin
         type: std_msgs/msg/Float64
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1728
+      message_count: 2188
     - topic_metadata:
         name: /hop_monitor/robust_margin
         type: std_msgs/msg/Float64
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1728
+      message_count: 2188
     - topic_metadata:
         name: /hop_monitor/max_safe_speed
         type: std_msgs/msg/Float64
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1728
+      message_count: 2188
     - topic_metadata:
         name: /hop_monitor/verdict
         type: std_msgs/msg/String
@@ -204,7 +204,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 1728
+      message_count: 2188
     - topic_metadata:
         name: /hop_monitor/observed_modes
         type: std_msgs/msg/Float64MultiArray
@@ -248,7 +248,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 107
+      message_count: 108
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -258,8 +258,8 @@ rosbag2_bagfile_information:
       starting_time:
         nanoseconds_since_epoch: 1000000000000
       duration:
-        nanoseconds: 110019632620
-      message_count: 18882
+        nanoseconds: 110001168650
+      message_count: 12223
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario steep_loaded_descent"
   ros_distro: jazzy

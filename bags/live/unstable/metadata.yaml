@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 95010401970
+    nanoseconds: 95005035020
   starting_time:
-    nanoseconds_since_epoch: 1000000069130
-  message_count: 16924
+    nanoseconds_since_epoch: 1000000059220
+  message_count: 19795
   topics_with_message_count:
     - topic_metadata:
         name: /speed
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 951
+      message_count: 950
     - topic_metadata:
         name: /grade
         type: std_msgs/msg/Float64
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 951
+      message_count: 950
     - topic_metadata:
         name: /payload
         type: std_msgs/msg/Float64
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 951
+      message_count: 950
     - topic_metadata:
         name: /imu
         type: sensor_msgs/msg/Imu
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-      message_count: 7924
+      message_count: 9310
     - topic_metadata:
         name: /hop_monitor/margin
         type: std_msgs/msg/Float64
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1512
+      message_count: 1872
     - topic_metadata:
         name: /hop_monitor/robust_margin
         type: std_msgs/msg/Float64
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1512
+      message_count: 1872
     - topic_metadata:
         name: /hop_monitor/max_safe_speed
         type: std_msgs/msg/Float64
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1512
+      message_count: 1872
     - topic_metadata:
         name: /hop_monitor/verdict
         type: std_msgs/msg/String
@@ -204,7 +204,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 1512
+      message_count: 1872
     - topic_metadata:
         name: /hop_monitor/observed_modes
         type: std_msgs/msg/Float64MultiArray
@@ -226,7 +226,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-      message_count: 0
+      message_count: 48
     - topic_metadata:
         name: /diagnostics
         type: diagnostic_msgs/msg/DiagnosticArray
@@ -256,10 +256,10 @@ rosbag2_bagfile_information:
   files:
     - path: unstable.mcap
       starting_time:
-        nanoseconds_since_epoch: 1000000069130
+        nanoseconds_since_epoch: 1000000059220
       duration:
-        nanoseconds: 95010401970
-      message_count: 16924
+        nanoseconds: 95005035020
+      message_count: 19795
   custom_data:
     hop_monitor.written_by: "hop-monitor record --scenario unstable"
   ros_distro: jazzy
