@@ -59,3 +59,27 @@
       speed_type: "float64"
       grade_unit: "percent"
       payload_unit: "tonnes"
+      speed_source: "topic"      # or "fixed" at speed_fixed_mps
+      speed_fixed_mps: 0.0
+      grade_source: "topic"      # or "fixed" at grade_fixed_percent, or "imu" (the IMU's f_x corrected for dV/dt)
+      grade_fixed_percent: 0.0
+      payload_source: "topic"    # or "fixed" at payload_fixed_t (a truck without a payload system)
+      payload_fixed_t: 0.0
+      speed_kind: "ground"
+    estimator:
+      backend: "filterpy"
+    observe:                     # the IMU's observed modes (README "Watching the IMU")
+      enabled: true
+      window_s: 60.0
+      update_period_s: 2.0
+      hop_zeta_sigmas: 2.0
+      hop_hold_s: 10.0
+      calibration_sigmas: 3.0
+      calibration_hold_s: 30.0
+    imu:                         # the IMU's mount on base_link (REP 103; rpy as a URDF joint)
+      x_m: 0.0
+      y_m: 0.0
+      z_m: 0.0
+      roll_rad: 0.0
+      pitch_rad: 0.0
+      yaw_rad: 0.0

@@ -466,7 +466,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     res = replay(args.bag, config=args.config, overrides=overrides,
                  topics={ch.name: getattr(args, f"{ch.name}_topic") for ch in INPUTS},
-                 progress=progress, estimator=args.estimator, imu_topic=getattr(args, f"{IMU_INPUT.name}_topic"))
+                 progress=progress, estimator=args.estimator, imu_topic=getattr(args, f"{IMU_INPUT.name}_topic"),
+                 imu_required=getattr(args, f"{IMU_INPUT.name}_topic") != f"/{IMU_INPUT.topic}")
     wall = time.perf_counter() - t0
     if bar:
         bar.close()
@@ -506,6 +507,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"observed modes ({obs['topic']}, {obs['updates']} updates): {modes or 'none identified'}; "
               f"hop detected: {obs['hops_detected']} episode(s)"
               + "".join(f"\n  hop at {e['start_s']:.0f}-{e['end_s']:.0f} s: {e['reason']}" for e in obs["hop_episodes"][:5]))
+    else:
+        print(f"observed modes: none (no messages on {getattr(args, f'{IMU_INPUT.name}_topic')}"
+              + ("" if overrides.get("observe.enabled", True) else "; observe.enabled is false") + ")")
     print(f"outputs in {out}/: timeline.csv" + (" observed_modes.csv" if obs else "") + " summary.json"
           + ("" if args.no_plot else " report.png") + ("" if args.no_bag else " results_bag/"))
     return 0

@@ -227,8 +227,8 @@ def test_results_bag_holds_inputs_and_outputs_with_qos(tmp_path):
 # sha256 over (topic, bag time, CDR bytes) of every message of the results bag of a shipped bag, as the
 # code before the bags package was split wrote it (and, since issue 14, with the IMU's observed modes); it
 # changes only with the expected summaries (a model change)
-RESULTS_BAG_DIGESTS = {"synth/steep_loaded_descent": (12275, "a13f5b7b5bfb8d512b00a1de0b0e6634b15e1d6ba252e459553ec80f8535a000"),
-                       "live/unstable": (10600, "a6aa2852e422392a2654aa9394e6e2a047ae3f97ee0579866e9f32730522b558")}
+RESULTS_BAG_DIGESTS = {"synth/steep_loaded_descent": (12275, "3c398051582f8dea845ab58ea32c9b966c7809d6136fd1fba302db160d259b04"),
+                       "live/unstable": (10600, "408a3666a78a06a44e080868c05b3ac097596593d0c9f50fa03d80e6a1232fae")}
 
 
 @pytest.mark.parametrize("name", sorted(RESULTS_BAG_DIGESTS))
@@ -423,8 +423,10 @@ def _lasting(runs, min_s):
     return rle([v for v, a, b in runs if b - a >= min_s and v != "STALE"])
 
 
-LIVE_BAGS = ["synth/haul_cycle", "synth/steep_loaded_descent", "synth/unstable", "synth/sensor_dropout",
-             "synth/noisy_sensors", "live/steep_loaded_descent", "live/unstable"]
+# played live (20x, ~10-20 s each): the haul cycle (every verdict), its noisy variant (faults), the hop, synth and
+# recorded; the steep descent and the dropout variant replay offline only (their live path: test_faults,
+# test_node_live, the record test) -- the suite must stay under 10 minutes
+LIVE_BAGS = ["synth/haul_cycle", "synth/unstable", "synth/noisy_sensors", "live/unstable"]
 
 
 @pytest.mark.ros
@@ -498,7 +500,11 @@ def test_every_shipped_bag_played_live_agrees_with_the_offline_replay(name):
 def test_record_live_node_then_replay_gives_the_recorded_verdicts(tmp_path):
     """`hop-monitor record --scenario`: the live node recorded through ROS; its bag replays to its own verdicts."""
     out = tmp_path / "live"
-    run = cli("record", "--out", str(out), "--scenario", "steep_loaded_descent", "--speedup", "10", timeout=180)
+    # --no-imu: at 10x sim speed the IMU is 1,000 messages and 5 observed-modes updates (~26 ms each) per wall
+    # second on the node's one thread, which can hold a cycle back by over 1 s of sim time on a loaded machine
+    # (at 1x, ~4 % of a core); the margin path is what this test is about (test_node_observed covers the IMU)
+    run = cli("record", "--out", str(out), "--scenario", "steep_loaded_descent", "--speedup", "10", "--no-imu",
+              timeout=180)
     assert run.returncode == 0, run.stderr
     r = Reader(out)
     r.open()

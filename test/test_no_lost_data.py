@@ -305,7 +305,8 @@ def test_interrupted_replay_leaves_no_complete_looking_outputs(tmp_path, sig, co
     out = tmp_path / "out"
     first = cli("replay", str(BAGS / "synth/steep_loaded_descent"), "--out", str(out), "--no-progress")
     assert first.returncode == 0, first.stderr
-    assert {p.name for p in out.iterdir()} == set(REPLAY_OUTPUTS)  # an earlier run's complete set
+    # an earlier run's complete set (the steep descent has /imu: its observed modes too)
+    assert {p.name for p in out.iterdir()} == set(REPLAY_OUTPUTS) | {"observed_modes.csv"}
     (out / "mine.txt").write_text("not an output of hop-monitor\n")
     proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "replay", str(long_bag), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ),

@@ -60,7 +60,7 @@ def test_a_stable_truck_is_observed_at_its_model_frequencies_and_agrees(stable):
         row = last.mode(label)
         assert abs(row.frequency_hz / m.frequency_hz - 1) < 0.02, (label, row.frequency_hz, m.frequency_hz)
         assert row.predicted_frequency_hz == pytest.approx(m.frequency_hz) and row.predicted_zeta == pytest.approx(m.zeta)
-        assert not row.hop and not row.disagrees and row.disagreeing_s == 0.0
+        assert not row.hop and not row.disagrees and row.disagreeing_s == 0.0 and row.comparison == "agrees"
     assert not last.hop_detected and not last.out_of_calibration
     assert last.message().startswith("observed bounce") and last.message().count(": agrees") == 2
 
@@ -149,3 +149,38 @@ def test_observed_modes_layout_is_labelled(stable):
     rows = np.array(value.data).reshape(n, w)
     assert rows[:, OBSERVED_FIELDS.index("label")].tolist() == [0.0, 1.0]
     assert rows[0, 0] == o.mode("bounce").frequency_hz and rows[1, 2] == o.mode("pitch").zeta
+
+
+def test_the_models_growing_mode_observed_is_a_hop_even_when_it_no_longer_grows():
+    """In its lift-off limit cycle a hop's fitted zeta is small and positive: when the model says that mode grows
+    (predicted zeta < 0) and the observation does not contradict it, the status is the hop (ERROR), never an OK
+    "agrees" beside the model's UNSTABLE."""
+    model = passive_truck_at_zeta(0.02)
+    imu = _imu(model, 64.0, seed=4)  # (seed 3 reads zeta 0.021 +- 0.003: that contradicts -0.001, and is no hop)
+    truth = model_modes(model)
+    growing = {"bounce": (truth["bounce"].frequency_hz, -0.001), "pitch": (truth["pitch"].frequency_hz, truth["pitch"].zeta)}
+    last = _run(ImuTracker(ObserveSettings()), imu, growing, every_s=32.0)[-1]
+    bounce = last.mode("bounce")
+    assert bounce.comparison == "agrees" and bounce.hop and last.hop_detected and last.level_name == "ERROR"
+    assert "the model's growing mode" in last.message()
+    calm = _run(ImuTracker(ObserveSettings()), imu, {k: (m.frequency_hz, m.zeta) for k, m in truth.items()},
+                every_s=32.0)[-1]
+    assert not calm.hop_detected and calm.level_name == "OK"
+
+
+def test_a_comparison_without_uncertainty_holds_the_calibration_timer():
+    """An update whose zeta uncertainty is missing neither agrees nor resets the time the modes have differed."""
+    tr = ImuTracker(ObserveSettings())
+    assert tr._compare("pitch", 10.0, 0.03, 0.005, 0.30, 0.005) == ("differs", 10.0)
+    assert tr._compare("pitch", 12.0, 0.03, math.nan, 0.30, 0.005) == ("cannot compare", 10.0)
+    assert tr._compare("pitch", 14.0, 0.03, 0.005, 0.30, 0.005) == ("differs", 10.0)
+    assert tr._compare("pitch", 16.0, 0.29, 0.005, 0.30, 0.005) == ("agrees", None)
+    assert tr._compare("pitch", 18.0, 0.29, math.nan, 0.30, 0.005) == ("cannot compare", None)
+
+
+def test_an_imu_too_slow_to_watch_is_a_warning():
+    slow = ImuTracker(ObserveSettings())
+    for k in range(30 * 50):  # 50 Hz
+        slow.feed(k / 50, [0, 0, 9.8 + 0.01 * math.sin(k)], [0, 0.001 * math.cos(k), 0])
+    o = slow.update(30.0)
+    assert o.state is ObservedState.SLOW and o.level_name == "WARN" and o.message().startswith("IMU rate too low")

@@ -46,25 +46,29 @@ class ReplayResult:
 
 def replay(path: str | Path, *, config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
            topics: Mapping[str, str] | None = None, progress: Callable[[int, int], None] | None = None,
-           estimator: str = "compiled", imu_topic: str = IMU_TOPIC) -> ReplayResult:
+           estimator: str = "compiled", imu_topic: str = IMU_TOPIC, imu_required: bool = False) -> ReplayResult:
     """Run the monitor over a bag: inputs fed in bag-time order, a cycle every 1/rate_hz of bag time
     (``Monitor.run_offline``: the node's feed/step, a whole bag at a time). ``estimator`` is the
     input filters' backend: compiled (default, fast) or filterpy (the node's default); the params
     file's ``estimator.backend`` is the node's and does not apply here. When the bag has ``imu_topic``
     (and observe.enabled), the IMU goes through the node's ``ImuTracker`` too (``observe_recording``): one
-    ``ObservedModes`` per observe.update_period_s, attached to each cycle as the node attaches it."""
+    ``ObservedModes`` per observe.update_period_s, attached to each cycle as the node attaches it.
+    ``imu_required``: a bag without messages on ``imu_topic`` is refused (a topic the user named), not skipped."""
     if estimator not in BACKENDS:
         raise ConfigError(f"--estimator {estimator!r}: expected one of {', '.join(BACKENDS)}")
     truck, params = load_truck(config, overrides)
     settings = replace(MonitorSettings.from_params(params), estimator_backend=estimator)
     with gc_paused():
-        return _replay(path, truck, params, settings, topics, progress, imu_topic)
+        return _replay(path, truck, params, settings, topics, progress, imu_topic, imu_required)
 
 
-def _replay(path, truck, params, settings, topics, progress, imu_topic) -> ReplayResult:
+def _replay(path, truck, params, settings, topics, progress, imu_topic, imu_required) -> ReplayResult:
     msgs, info = read_inputs(path, params, topics)
     grade_from_imu = params["input.grade_source"] == "imu"
-    imu = read_imu(path, imu_topic) if (params["observe.enabled"] or grade_from_imu) else None
+    imu = read_imu(path, imu_topic) if (params["observe.enabled"] or grade_from_imu or imu_required) else None
+    if imu_required and (imu is None or not len(imu)):
+        raise BagError(f"{path}: no messages on {imu_topic} (--imu-topic)" +
+                       (": the topic is in the bag but empty" if imu is not None else ""))
     if grade_from_imu:
         if imu is None or not len(imu):
             raise BagError(f"{path}: input.grade_source is imu but the bag has no messages on {imu_topic} "

@@ -7,7 +7,7 @@ That apparent tilt is also what an attitude filter's pitch converges on in a veh
 acceleration: so the grade is  beta = asin((f_x - dV/dt) / g),  with dV/dt the slope of the speed readings.
 
 ``ImuGrade`` takes the speed readings and the IMU samples as they arrive; every ``BLOCK_S`` of IMU time it emits
-one grade sample (the block's mean f_x, the speed slope over the last ``SLOPE_S``), which the caller feeds to the
+one grade sample (the mean f_x over the last ``AVERAGE_S``, the speed slope over the last ``SLOPE_S``), which the caller feeds to the
 grade input's Kalman filter like a reading from a grade topic. The node and the replay both use it, in receive
 order, so they agree.
 """
@@ -24,15 +24,16 @@ from scipy.spatial.transform import Rotation
 
 from ..model.truck import GRAVITY_MPS2
 
-__all__ = ["ImuGrade", "GradeSample", "BLOCK_S", "SLOPE_S"]
+__all__ = ["ImuGrade", "GradeSample", "BLOCK_S", "AVERAGE_S", "SLOPE_S"]
 
-BLOCK_S = 0.5  # one grade sample per this much IMU time (2 Hz into the grade filter: the ~1 Hz pitch averages out)
+BLOCK_S = 0.5  # one grade sample per this much IMU time (2 Hz into the grade filter) ...
+AVERAGE_S = 2.0  # ... each the mean f_x over this much (2-3 cycles of the 1-1.5 Hz bounce and pitch: they average out)
 SLOPE_S = 1.0  # dV/dt: least-squares slope of the speed readings over this much time
 
 
 @dataclass(frozen=True, slots=True)
 class GradeSample:
-    stamp_s: float  # the block's mean IMU stamp
+    stamp_s: float  # the IMU stamp it was formed at (the end of its AVERAGE_S)
     grade_rad: float  # positive uphill; NaN when |f_x - dV/dt| > g (garbage: the grade filter rejects and counts it)
 
 
@@ -42,8 +43,8 @@ class ImuGrade:
     def __init__(self, mount_rotation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> None:
         self._rotation = Rotation.from_quat(mount_rotation_xyzw)
         self._speed: deque[tuple[float, float]] = deque()  # (stamp s, speed m/s) over the last SLOPE_S
-        self._block: list[tuple[float, float]] = []  # (stamp, f_x base_link) of the current block
-        self._block_start: float | None = None
+        self._recent: deque[tuple[float, float]] = deque()  # (stamp, f_x base_link) over the last AVERAGE_S
+        self._last_emit: float | None = None
 
     def feed_speed(self, stamp_s: float, speed_mps: float) -> None:
         """A speed reading (m/s); non-finite ones are ignored (the speed filter counts them)."""
@@ -74,22 +75,26 @@ class ImuGrade:
 
     def feed_forward_force(self, stamp_s: float, f_x_mps2: float) -> GradeSample | None:
         """``feed_imu`` with the specific force already along base_link x (the replay rotates a whole bag at once)."""
-        if not (math.isfinite(stamp_s) and math.isfinite(f_x_mps2)) or (self._block and stamp_s <= self._block[-1][0]):
+        if not (math.isfinite(stamp_s) and math.isfinite(f_x_mps2)) or (self._recent and stamp_s <= self._recent[-1][0]):
             return None
-        out = None
-        if self._block_start is not None and stamp_s - self._block_start >= BLOCK_S:
-            out = self._emit()
-        if self._block_start is None:
-            self._block_start = stamp_s
-        self._block.append((stamp_s, f_x_mps2))
-        return out
+        if self._recent and stamp_s - self._recent[-1][0] > AVERAGE_S:  # a gap: start again
+            self._recent.clear()
+            self._last_emit = None
+        self._recent.append((stamp_s, f_x_mps2))
+        while self._recent[0][0] <= stamp_s - AVERAGE_S:
+            self._recent.popleft()
+        if self._last_emit is None:
+            self._last_emit = stamp_s
+        if stamp_s - self._last_emit < BLOCK_S:
+            return None
+        self._last_emit = stamp_s
+        return self._emit(stamp_s)
 
-    def _emit(self) -> GradeSample | None:
-        t, fx = np.array(self._block).T
-        self._block, self._block_start = [], None
+    def _emit(self, stamp_s: float) -> GradeSample | None:
+        fx = np.fromiter((f for _, f in self._recent), dtype=np.float64, count=len(self._recent))
         accel = self.acceleration_mps2()
         if not math.isfinite(accel):  # no speed yet: no grade (not a rejected reading)
             return None
         s = (float(fx.mean()) - accel) / GRAVITY_MPS2
         grade = math.asin(s) if abs(s) <= 1.0 else math.nan  # NaN (|f_x - a| > g): the grade filter rejects it
-        return GradeSample(float(t.mean()), grade)
+        return GradeSample(stamp_s, grade)

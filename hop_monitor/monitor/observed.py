@@ -18,6 +18,8 @@ Rules (``ObservedModes``):
   cycles (``envelope_growth``'s stated thresholds, and at the window's dominant spectral peak). Held for
   ``hop_hold_s`` after the last update that detected it (a hop that grew into its lift-off limit cycle no
   longer grows, but it goes on), as the model's UNSTABLE is held.
+- **hop confirmed** (ERROR too): the model's growing mode (predicted zeta < 0) is observed and its observed zeta
+  does not contradict the prediction: a hop in its limit cycle no longer grows, but it is the hop.
 - **model out of calibration** (WARN): the observed and predicted zeta of the same mode differ by more than
   ``calibration_sigmas`` x sqrt(sigma_obs^2 + sigma_pred^2) (sigma_pred: the prediction's spread over the window,
   at least ``PREDICTION_FLOOR_ZETA``) at every update for ``calibration_hold_s`` or longer.
@@ -126,8 +128,10 @@ class ObservedModeRow:
     predicted_zeta: float
     predicted_zeta_std: float  # spread of the prediction over the window (at least PREDICTION_FLOOR_ZETA)
     hop: bool  # this mode's hop rule fired
-    disagrees: bool  # observed and predicted zeta differ beyond their uncertainty at this update
-    disagreeing_s: float  # for how long they have at every update (0 when they agree or cannot be compared)
+    disagrees: bool  # observed and predicted zeta have differed beyond their uncertainty, and not agreed since
+    disagreeing_s: float  # since when (0 when they agree)
+    comparison: str = "cannot compare"  # at this update: "agrees", "differs" or "cannot compare" (a value or its
+    # uncertainty missing: the calibration timer is held, neither reset nor advanced as agreement)
 
     def as_row(self) -> list[float]:
         return [self.frequency_hz, self.frequency_std_hz, self.zeta, self.zeta_std, self.envelope_growth_per_s,
@@ -158,7 +162,7 @@ class ObservedModes:
         """ERROR (hop detected), WARN (out of calibration), OK, or STALE (the IMU went quiet)."""
         if self.hop_detected:
             return "ERROR"
-        if self.out_of_calibration:
+        if self.out_of_calibration or self.state is ObservedState.SLOW:  # SLOW: the IMU cannot be watched
             return "WARN"
         return "STALE" if self.state is ObservedState.STALE else "OK"
 
@@ -179,15 +183,19 @@ class ObservedModes:
                     continue
                 if not math.isfinite(m.predicted_zeta):
                     verdict = "no prediction to compare"
-                elif m.disagrees:
+                elif m.comparison == "agrees":
+                    verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: agrees"
+                elif m.comparison == "differs":
                     verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: differs for {m.disagreeing_s:.0f} s"
                 else:
-                    verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: agrees"
+                    verdict = f"predicted {format_number(m.predicted_zeta, _G3)}: cannot compare (no uncertainty)"
                 parts.append(f"{m.label} {format_number(m.frequency_hz, _G3)} Hz zeta {format_number(m.zeta, _G3)} "
                              f"({verdict})")
             return "observed " + ", ".join(parts)
         if self.state is ObservedState.NO_DATA:
             return f"no IMU data on {imu_topic} (observed modes start when it arrives)"
+        if self.state is ObservedState.SLOW:
+            return f"IMU rate too low: {self.reason} (observed modes off until it is)"
         return f"{'STALE: ' if self.state is ObservedState.STALE else ''}{self.state.value}: {self.reason}"
 
     def values(self) -> dict[str, str]:
@@ -382,15 +390,22 @@ class ImuTracker:
             zeta = m.zeta if m is not None else math.nan
             zeta_std = m.zeta_std if m is not None else math.nan
             negative = m is not None and zeta + s.hop_zeta_sigmas * np.nan_to_num(zeta_std, nan=0.0) < 0.0
+            comparison, since = self._compare(label, now_s, zeta, zeta_std, z_pred, z_pred_std)
+            # the model's growing mode observed, and not contradicted: the hop is on (in its lift-off limit cycle the
+            # oscillation no longer grows and its fitted zeta is small and positive, but it is the hop the model says)
+            confirmed = m is not None and z_pred < 0.0 and comparison != "differs"
             if fired:
                 hops.append(f"{label} envelope growing at {format_number(growth, _G3)} 1/s ({format_number(f0, _G3)} Hz)")
             elif negative:
                 hops.append(f"{label} observed zeta {format_number(zeta, _G3)} +- {format_number(zeta_std, _G3)} < 0")
-            disagree = self._disagreement(label, now_s, zeta, zeta_std, z_pred, z_pred_std)
+            elif confirmed:
+                hops.append(f"{label} at {format_number(m.frequency_hz, _G3)} Hz, zeta {format_number(zeta, _G3)} +- "
+                            f"{format_number(zeta_std, _G3)}: the model's growing mode (predicted zeta "
+                            f"{format_number(z_pred, _G3)}) is oscillating")
             rows.append(ObservedModeRow(
                 label, m.frequency_hz if m else math.nan, m.frequency_std_hz if m else math.nan, zeta, zeta_std,
-                growth, f_pred, z_pred, z_pred_std, bool(fired or negative), disagree is not None,
-                disagree or 0.0))
+                growth, f_pred, z_pred, z_pred_std, bool(fired or negative or confirmed), since is not None,
+                now_s - since if since is not None else 0.0, comparison))
         # the window's dominant oscillation too: a hop the identification could not fit (growing, then clipped by
         # lift-off) still grows at its own frequency, whatever the modes found or predicted
         if math.isfinite(peak_hz) and not any(r.hop for r in rows):
@@ -407,7 +422,8 @@ class ImuTracker:
             # held: an oscillation that grew into its limit cycle no longer grows, but it is still the hop
             hops = [f"{self._last_hop[1]} ({now_s - self._last_hop[0]:.0f} s ago)"]
         out = ObservedModes(now_s, state, "" if est.ok else est.reason, tuple(rows), bool(hops), "; ".join(hops),
-                            tuple(r.label for r in rows if r.disagrees and r.disagreeing_s >= s.calibration_hold_s),
+                            tuple(r.label for r in rows if r.comparison == "differs"
+                                  and r.disagreeing_s >= s.calibration_hold_s),
                             span, rate, self.counts, time.perf_counter() - t0)
         self.latest = out
         return out
@@ -420,19 +436,23 @@ class ImuTracker:
         return float(np.mean(np.fromiter(p.frequency_hz, dtype=np.float64))), float(z.mean()), \
             max(float(z.std()), PREDICTION_FLOOR_ZETA)
 
-    def _disagreement(self, label: str, now_s: float, zeta: float, zeta_std: float, z_pred: float,
-                      z_pred_std: float) -> float | None:
-        """Seconds observed and predicted zeta have disagreed beyond their uncertainty at every update (None: they
-        agree now, or cannot be compared)."""
+    def _compare(self, label: str, now_s: float, zeta: float, zeta_std: float, z_pred: float,
+                 z_pred_std: float) -> tuple[str, float | None]:
+        """("agrees" | "differs" | "cannot compare", since when they have differed or None). Agreement resets the
+        calibration timer; a difference starts it; an update that cannot compare (a value or its uncertainty
+        missing) holds it as it was."""
         sigma = math.hypot(zeta_std, z_pred_std)
-        if not (math.isfinite(zeta) and math.isfinite(z_pred) and math.isfinite(sigma)) or \
-                abs(zeta - z_pred) <= self.settings.calibration_sigmas * sigma:
-            self._disagree_since[label] = None
-            return None
         since = self._disagree_since[label]
-        if since is None or since > now_s:
+        if since is not None and since > now_s:  # the clock went back
+            since = self._disagree_since[label] = None
+        if not (math.isfinite(zeta) and math.isfinite(z_pred) and math.isfinite(sigma)):
+            return "cannot compare", since
+        if abs(zeta - z_pred) <= self.settings.calibration_sigmas * sigma:
+            self._disagree_since[label] = None
+            return "agrees", None
+        if since is None:
             self._disagree_since[label] = since = now_s
-        return now_s - since
+        return "differs", since
 
     def _result(self, now_s: float, state: ObservedState, reason: str, pred, t0: float, span: float = 0.0,
                 rate: float = math.nan) -> ObservedModes:
@@ -440,7 +460,7 @@ class ImuTracker:
         for label in OBSERVED_LABELS:
             self._disagree_since[label] = None
         rows = tuple(ObservedModeRow(label, nan, nan, nan, nan, nan, pred[label][0], pred[label][1], pred[label][2],
-                                     False, False, 0.0) for label in OBSERVED_LABELS)
+                                     False, False, 0.0, "cannot compare") for label in OBSERVED_LABELS)
         out = ObservedModes(now_s, state, reason, rows, False, "", (), span, rate, self.counts,
                             time.perf_counter() - t0)
         self.latest = out

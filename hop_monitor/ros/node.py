@@ -251,7 +251,10 @@ class HopMonitorNode(Node):
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"monitoring truck '{self.truck.id}' at {params['monitor.rate_hz']:g} Hz, zeta_SM "
-            f"{params['monitor.zeta_sm']:g}; inputs {', '.join(self._input_topics.values())}; "
+            f"{params['monitor.zeta_sm']:g}; inputs "
+            + ", ".join(topic if ch.from_topic(params) or ch.name == "grade" and self._imu_grade is not None
+                        else f"{ch.name} fixed at {params[ch.fixed_param]:g}"
+                        for ch, topic in zip(INPUTS, self._input_topics.values())) + "; "
             f"{params['estimator.backend']} input filters; "
             + (f"observed modes from {self.imu_topic} every {self.observe_settings.update_period_s:g} s "
                f"({self.observe_settings.window_s:g} s window)" if self.tracker is not None else
@@ -490,9 +493,13 @@ class HopMonitorNode(Node):
         self._clock_missing_since = now
         status = (status_name(self.fqn, "power hop"), DiagnosticLevel.STALE, f"STALE: {text}", self.truck.id,
                   {"margin": "nan", "use_sim_time": "true", "seconds_without_clock": f"{quiet:.1f}"})
+        statuses = [status]
+        if self.tracker is not None:  # no update runs either (its timer is on the ROS clock): say so, do not keep a level
+            statuses.append((status_name(self.fqn, "observed modes"), DiagnosticLevel.STALE, f"STALE: {text}",
+                             self.truck.id, {"state": "STALE", "seconds_without_clock": f"{quiet:.1f}"}))
         for out in self._outputs:
             if out.channel.msgtype == DIAGNOSTIC_ARRAY:
-                out.publisher.publish(diagnostic_array([status], self._stamp()))
+                out.publisher.publish(diagnostic_array(statuses, self._stamp()))
 
 
 def spin_until_signal(node: Node, executor: SingleThreadedExecutor, stop: Callable[[], bool]) -> None:
