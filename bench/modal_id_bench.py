@@ -72,7 +72,20 @@ def pyoma2_modes(samples: np.ndarray, rate_hz: float, frequencies_hz: list[float
     0 < zeta < 0.5, its default soft (stabilisation) criteria; then its ``mpe`` at ``frequencies_hz`` with
     order_in "find_min" (the lowest order at which a stable pole sits within 5 % of every frequency asked). One
     entry per frequency asked, in that order; None where PyOMA2 found nothing."""
-    os.environ.setdefault("TQDM_DISABLE", "1")  # PyOMA2's progress bars
+    # PyOMA2's progress bars off while it runs, and the environment put back: a test that imports this (the
+    # oracle test) must not leave TQDM_DISABLE to every later subprocess (it silenced replay's progress bars)
+    saved = os.environ.get("TQDM_DISABLE")
+    os.environ["TQDM_DISABLE"] = "1"
+    try:
+        return _pyoma2_modes(samples, rate_hz, frequencies_hz)
+    finally:
+        if saved is None:
+            os.environ.pop("TQDM_DISABLE", None)
+        else:
+            os.environ["TQDM_DISABLE"] = saved
+
+
+def _pyoma2_modes(samples: np.ndarray, rate_hz: float, frequencies_hz: list[float]) -> list[OracleMode | None]:
     from pyoma2.algorithms import SSI
     from pyoma2.setup.single import SingleSetup
     logging.getLogger("pyoma2").setLevel(logging.ERROR)

@@ -31,7 +31,10 @@ _CACHE: dict[str, object] = {}
 
 def replayed(name: str, estimator: str = "compiled"):
     if (name, estimator) not in _CACHE:
-        _CACHE[name, estimator] = replay(BAGS / name, config=SHIPPED[name], estimator=estimator)
+        # the filterpy replays compare the margin path with the compiled one: the IMU's observed modes (the
+        # same on either backend, ~2 s a bag) are left out of them to keep the suite under 10 minutes
+        _CACHE[name, estimator] = replay(BAGS / name, config=SHIPPED[name], estimator=estimator,
+                                         overrides={"observe.enabled": False} if estimator == "filterpy" else None)
     return _CACHE[name, estimator]
 
 
@@ -423,10 +426,10 @@ def _lasting(runs, min_s):
     return rle([v for v, a, b in runs if b - a >= min_s and v != "STALE"])
 
 
-# played live (20x, ~10-20 s each): the haul cycle (every verdict), its noisy variant (faults), the hop, synth and
-# recorded; the steep descent and the dropout variant replay offline only (their live path: test_faults,
-# test_node_live, the record test) -- the suite must stay under 10 minutes
-LIVE_BAGS = ["synth/haul_cycle", "synth/unstable", "synth/noisy_sensors", "live/unstable"]
+# played live (20x, ~10-20 s each): the haul cycle (every verdict) and the hop, synth and recorded; the steep
+# descent and the fault variants replay offline only (their live paths: test_faults, test_node_live, the record
+# test) -- the suite must stay under 10 minutes
+LIVE_BAGS = ["synth/haul_cycle", "synth/unstable", "live/unstable"]
 
 
 @pytest.mark.ros

@@ -83,3 +83,10 @@ def test_ours_agrees_with_pyoma2(paired, label):
     # damping ratio: the mean difference within 3 sigma of the mean, the typical one within 1.5 sigma
     assert abs(np.mean(dz)) < 3 * SIGMA_DZ / math.sqrt(both.sum())
     assert np.median(np.abs(dz)) < 1.5 * SIGMA_DZ
+
+
+def test_the_oracle_leaves_the_environment_as_it_was(paired):
+    """PyOMA2's progress bars are silenced while it runs only: a TQDM_DISABLE left in the test process reached
+    every later subprocess and silenced replay's progress bars (test_no_lost_data waits for them)."""
+    import os
+    assert "TQDM_DISABLE" not in os.environ

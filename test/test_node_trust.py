@@ -292,8 +292,11 @@ def test_sim_time_without_clock_says_so_and_recovers():
         def no_clock():
             return [st for st in lis.statuses() if "no /clock received" in st.message]
         lis.spin_until(lambda: no_clock(), 20, "the no-/clock status")
-        st = no_clock()[-1]
-        assert st.name == "/hop_monitor: power hop" and st.level == bytes([DiagnosticLevel.STALE])
+        stale = {s.name: s for s in no_clock()}
+        # the observed modes (their update timer is on the ROS clock too) go STALE beside the power hop status
+        assert set(stale) == {"/hop_monitor: power hop", "/hop_monitor: observed modes"}
+        assert all(s.level == bytes([DiagnosticLevel.STALE]) for s in stale.values())
+        st = stale["/hop_monitor: power hop"]
         assert st.message.endswith("(use_sim_time is true)")
         assert float(st.message.split("for ")[1].split(" s")[0]) >= 3
         lis.spin_until(lambda: any("no /clock received for" in ln and "WARN" in ln for ln in lines), 5,
