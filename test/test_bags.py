@@ -426,10 +426,10 @@ def _lasting(runs, min_s):
     return rle([v for v, a, b in runs if b - a >= min_s and v != "STALE"])
 
 
-# played live (20x, ~10-20 s each): the haul cycle (every verdict) and the hop, synth and recorded; the steep
-# descent and the fault variants replay offline only (their live paths: test_faults, test_node_live, the record
+# played live (20x, ~10-20 s each): the haul cycle (every verdict) and the hop (the recorded one; synth/unstable
+# is the same scenario); the steep descent and the fault variants replay offline only (their live paths: test_faults, test_node_live, the record
 # test) -- the suite must stay under 10 minutes
-LIVE_BAGS = ["synth/haul_cycle", "synth/unstable", "live/unstable"]
+LIVE_BAGS = ["synth/haul_cycle", "live/unstable"]
 
 
 @pytest.mark.ros

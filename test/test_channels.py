@@ -61,7 +61,8 @@ def _env(root: Path) -> dict[str, str]:
 def test_an_output_added_to_the_registry_is_in_the_results_bag(package_with_one_more_output, tmp_path):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "hop_monitor.cli", "replay", str(REPO / "bags" / "synth" / "haul_cycle"),
-                          "--out", str(out), "--no-plot", "--no-progress"], capture_output=True, text=True,
+                          "--out", str(out), "--no-plot", "--no-progress", "--set", "observe.enabled=false"],
+                         capture_output=True, text=True,
                          env=_env(package_with_one_more_output), cwd=package_with_one_more_output, timeout=600)
     assert run.returncode == 0, run.stderr
     with open(out / "timeline.csv", newline="") as f:
