@@ -117,3 +117,24 @@ def test_a_bag_without_grade_replays_with_the_grade_from_its_imu(tmp_path):
     no_imu = _without("/imu", BAGS / "steep_loaded_descent", tmp_path / "no_imu")
     with pytest.raises(BagError, match="input.grade_source is imu but the bag has no messages on /imu"):
         replay(no_imu, overrides={"input.grade_source": "imu"})
+
+
+def test_imu_grade_per_message_and_per_bag_agree_to_the_bit():
+    """The node rotates each IMU message (``ImuGrade.feed_imu``), the replay a whole bag at once
+    (``mount.component`` then ``feed_forward_force``): with a tilted mount they give the same grade samples."""
+    from hop_monitor.monitor import ImuGrade, rpy_to_xyzw
+    rng = np.random.default_rng(1)
+    n = 600
+    t = np.arange(n) / 100.0
+    accel = rng.normal(0.0, 0.5, (n, 3)) + [1.0, 0.0, 9.7]
+    q = rpy_to_xyzw(0.02, -0.05, 0.1)
+    one, many = ImuGrade(q), ImuGrade(q)
+    fx = many.mount.component(0, accel)
+    a, b = [], []
+    for k in range(n):
+        if k % 2 == 0:
+            one.feed_speed(t[k], 6.0 + 0.1 * t[k])
+            many.feed_speed(t[k], 6.0 + 0.1 * t[k])
+        a.append(one.feed_imu(t[k], accel[k]))
+        b.append(many.feed_forward_force(t[k], float(fx[k])))
+    assert a == b and sum(g is not None for g in a) >= 10

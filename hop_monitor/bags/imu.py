@@ -105,10 +105,9 @@ def with_imu_grade(msgs: InputMessages, imu: ImuMessages, mount_rotation_xyzw) -
     """``msgs`` with the grade samples ``monitor.ImuGrade`` forms from the IMU and the speed readings
     (``input.grade_source: imu``), merged in receive order as the node receives them (speed before IMU at equal
     times). A derived sample has connection -1 and no raw bytes: the results bag records no message for it."""
-    from scipy.spatial.transform import Rotation
     speed_i, grade_i = INPUT_NAMES.index("speed"), INPUT_NAMES.index("grade")
-    fx = Rotation.from_quat(mount_rotation_xyzw).apply(imu.accel_mps2)[:, 0]
     est = ImuGrade(mount_rotation_xyzw)
+    fx = est.mount.component(0, imu.accel_mps2)  # the whole bag at once, as the node rotates each message
     is_speed = msgs.which == speed_i
     sp_recv, sp_stamp = msgs.receive_ns[is_speed], msgs.stamp_s[is_speed]
     sp_stamp = np.where(np.isnan(sp_stamp), sp_recv * 1e-9, sp_stamp)

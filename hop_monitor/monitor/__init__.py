@@ -9,6 +9,7 @@
 ``status``      the wording: messages, key-values, input statuses, mode labels, /diagnostics statuses
 ``result``      ``CycleResult``: what one cycle publishes, its text built on first use
 ``pipeline``    the cycle: fresh inputs -> operating point -> model -> hysteresis -> ``CycleResult``
+``imu_frame``   the IMU's mount: readings into base_link, one way for node and replay
 ``imu_grade``   the road grade from the IMU's longitudinal specific force, corrected for dV/dt
 ``observed``    the IMU window, its observed modes (SSI, envelope) and the hop / calibration rules, off the cycle
 
@@ -23,6 +24,7 @@ from .channels import (INPUT_NAMES, INPUTS, MODE_FIELDS, OUTPUTS, QOS_POLICIES, 
                        IMU_INPUT, STREAMS, StreamChannel, input_channel, output_channel)
 from .estimator import BACKENDS, FilterConfig, make_filter
 from .hysteresis import Hysteresis
+from .imu_frame import MountRotation, rpy_to_xyzw
 from .imu_grade import GradeSample, ImuGrade
 from .observed import (OBSERVED_FIELDS, OBSERVED_LABELS, ImuTracker, ObservedModeRow, ObservedModes, ObservedState,
                        ObserveSettings, observe_recording, predicted_modes)
@@ -46,7 +48,7 @@ __all__ = ["INPUT_NAMES", "INPUTS", "MODE_FIELDS", "OUTPUTS", "QOS_POLICIES", "R
            "ModeLabeller", "StatusText", "label_modes", "input_statuses", "verdict_message", "verdict_text",
            "infeasible_text", "no_verdict_text",
            # the observed modes (the IMU), and the grade from it
-           "GradeSample", "ImuGrade",
+           "GradeSample", "ImuGrade", "MountRotation", "rpy_to_xyzw",
            "OBSERVED_FIELDS", "OBSERVED_LABELS", "ImuTracker", "ObservedModeRow", "ObservedModes", "ObservedState",
            "ObserveSettings", "observe_recording", "predicted_modes", "observed_status",
            # the typed batch records

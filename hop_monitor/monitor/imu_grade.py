@@ -20,9 +20,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-
 from ..model.truck import GRAVITY_MPS2
+from .imu_frame import MountRotation
 
 __all__ = ["ImuGrade", "GradeSample", "BLOCK_S", "AVERAGE_S", "SLOPE_S"]
 
@@ -41,7 +40,7 @@ class ImuGrade:
     """Grade samples from the IMU's longitudinal specific force, corrected for the speed's rate (module docstring)."""
 
     def __init__(self, mount_rotation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0)) -> None:
-        self._rotation = Rotation.from_quat(mount_rotation_xyzw)
+        self.mount = MountRotation(mount_rotation_xyzw)
         self._speed: deque[tuple[float, float]] = deque()  # (stamp s, speed m/s) over the last SLOPE_S
         self._recent: deque[tuple[float, float]] = deque()  # (stamp, f_x base_link) over the last AVERAGE_S
         self._last_emit: float | None = None
@@ -71,10 +70,11 @@ class ImuGrade:
         a = np.asarray(accel_mps2, dtype=np.float64)
         if not (math.isfinite(stamp_s) and np.all(np.isfinite(a))):
             return None
-        return self.feed_forward_force(stamp_s, float(self._rotation.apply(a)[0]))
+        return self.feed_forward_force(stamp_s, float(self.mount.component(0, a)))
 
     def feed_forward_force(self, stamp_s: float, f_x_mps2: float) -> GradeSample | None:
-        """``feed_imu`` with the specific force already along base_link x (the replay rotates a whole bag at once)."""
+        """``feed_imu`` with the specific force already along base_link x (the replay rotates a whole bag at once:
+        ``mount.component(0, accel)``, the same numbers)."""
         if not (math.isfinite(stamp_s) and math.isfinite(f_x_mps2)) or (self._recent and stamp_s <= self._recent[-1][0]):
             return None
         if self._recent and stamp_s - self._recent[-1][0] > AVERAGE_S:  # a gap: start again

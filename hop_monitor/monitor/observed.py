@@ -39,10 +39,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 import scipy.signal
-from scipy.spatial.transform import Rotation
 
 from ..model.truck import GRAVITY_MPS2
 from ..observe import BOUNCE, PITCH, EnvelopeOptions, ModalIdOptions, envelope_growth, identify_modes
+from .imu_frame import MountRotation, rpy_to_xyzw
 from .units import format_number
 
 __all__ = ["ObserveSettings", "ObservedState", "ImuCounts", "ObservedModeRow", "ObservedModes", "ImuTracker",
@@ -81,8 +81,7 @@ class ObserveSettings:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> "ObserveSettings":
-        rpy = (params.get("imu.roll_rad", 0.0), params.get("imu.pitch_rad", 0.0), params.get("imu.yaw_rad", 0.0))
-        q = Rotation.from_euler("xyz", rpy).as_quat()  # fixed axes x, y, z: as tf2's setRPY and a URDF joint
+        q = rpy_to_xyzw(params.get("imu.roll_rad", 0.0), params.get("imu.pitch_rad", 0.0), params.get("imu.yaw_rad", 0.0))
         d = cls()
         return cls(enabled=bool(params.get("observe.enabled", d.enabled)),
                    window_s=float(params.get("observe.window_s", d.window_s)),
@@ -92,7 +91,7 @@ class ObserveSettings:
                    hop_hold_s=float(params.get("observe.hop_hold_s", d.hop_hold_s)),
                    calibration_sigmas=float(params.get("observe.calibration_sigmas", d.calibration_sigmas)),
                    calibration_hold_s=float(params.get("observe.calibration_hold_s", d.calibration_hold_s)),
-                   mount_rotation_xyzw=tuple(float(x) for x in q),
+                   mount_rotation_xyzw=q,
                    wheelbase_m=float(params.get("truck.wheelbase_m", d.wheelbase_m)))
 
 
@@ -223,9 +222,7 @@ class ImuTracker:
     def __init__(self, settings: ObserveSettings = ObserveSettings(),
                  modal_options: ModalIdOptions | None = None, envelope_options: EnvelopeOptions = EnvelopeOptions()):
         self.settings = settings
-        self._rotation = Rotation.from_quat(settings.mount_rotation_xyzw)
-        m = self._rotation.as_matrix()
-        self._matrix = None if np.allclose(m, np.eye(3), rtol=0.0, atol=1e-15) else m  # identity: no rotation
+        self._mount = MountRotation(settings.mount_rotation_xyzw)
         self._modal = modal_options or ModalIdOptions(wheelbase_m=settings.wheelbase_m)
         self._envelope = envelope_options
         capacity = int(settings.window_s * 1000.0) + 16  # up to 1 kHz
@@ -255,14 +252,9 @@ class ImuTracker:
             self._t.clear()
             self._y.clear()
             self._gaps += 1
-        r = self._matrix  # into base_link (x fwd, y left, z up): f_z, and the model's pitch rate theta' = -omega_y
-        if r is None:
-            fz, q = float(a[2]), -float(w[1])
-        else:
-            fz = float(r[2, 0] * a[0] + r[2, 1] * a[1] + r[2, 2] * a[2])
-            q = -float(r[1, 0] * w[0] + r[1, 1] * w[1] + r[1, 2] * w[2])
+        # into base_link: f_z, and the model's pitch rate theta' (nose up) = -omega_y (REP 103)
         self._t.append(float(stamp_s))
-        self._y.append((fz, q))
+        self._y.append((float(self._mount.component(2, a)), -float(self._mount.component(1, w))))
         self._accepted += 1
         return None
 
@@ -297,12 +289,7 @@ class ImuTracker:
             self._t.clear()
             self._y.clear()
             idx, ta = idx[first:], ta[first:]
-        a, w, r = a[idx], w[idx], self._matrix  # as ``feed`` computes them, operation for operation
-        if r is None:
-            fz, q = a[:, 2], -w[:, 1]
-        else:
-            fz = r[2, 0] * a[:, 0] + r[2, 1] * a[:, 1] + r[2, 2] * a[:, 2]
-            q = -(r[1, 0] * w[:, 0] + r[1, 1] * w[:, 1] + r[1, 2] * w[:, 2])
+        fz, q = self._mount.component(2, a[idx]), -self._mount.component(1, w[idx])  # as ``feed``, to the bit
         self._t.extend(ta.tolist())
         self._y.extend(zip(fz.tolist(), q.tolist()))
 
@@ -319,6 +306,13 @@ class ImuTracker:
     def _reject(self, reason: str) -> str:
         self._rejected[reason] += 1
         return reason
+
+    def feed_cycle(self, r: Any) -> None:
+        """A margin cycle's result (``CycleResult``): its predicted modes when it has the model's verdict (not
+        STALE or INFEASIBLE) and a prediction is due. The node calls it every cycle, the replay at every cycle up
+        to each update: the same predictions are kept."""
+        if r.verdict.name not in ("STALE", "INFEASIBLE") and self.prediction_due(r.time_s):
+            self.feed_prediction(r.time_s, predicted_modes(r.modes))
 
     def prediction_due(self, time_s: float) -> bool:
         """Whether ``feed_prediction`` at this cycle would be kept (one every PREDICTION_PERIOD_S of clock time)."""
@@ -492,9 +486,7 @@ def observe_recording(tracker: ImuTracker, imu_receive_s: np.ndarray, imu_stamp_
             tracker.feed_many(imu_stamp_s[i_imu:j], accel_mps2[i_imu:j], gyro_rad_s[i_imu:j])
             i_imu = j
         while i_cyc < n_cyc and cycles[i_cyc].time_s <= u:
-            r = cycles[i_cyc]
-            if r.verdict.name not in ("STALE", "INFEASIBLE") and tracker.prediction_due(r.time_s):
-                tracker.feed_prediction(r.time_s, predicted_modes(r.modes))
+            tracker.feed_cycle(cycles[i_cyc])
             i_cyc += 1
         while i_att < n_cyc and cycles[i_att].time_s < u:
             cycles[i_att].observed = out[-1] if out else None

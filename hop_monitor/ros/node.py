@@ -49,10 +49,10 @@ from ..errors import ConfigError
 from ..monitor import (BACKWARD_JUMP_S, IMU_INPUT, INPUTS, OUTPUTS, CycleResult, DiagnosticsThrottle, InputChannel,
                        MessageForm, Monitor, MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text,
                        status_name, stopped_message)
-from ..monitor import ImuGrade, ImuTracker, ObservedModes, ObserveSettings, predicted_modes
+from ..monitor import ImuGrade, ImuTracker, ObservedModes, ObserveSettings
 from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
     read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
-from ..model.stability import DiagnosticLevel, StabilityClass
+from ..model.stability import DiagnosticLevel
 from ..model.truck import TruckDescription
 from .messages import DIAGNOSTIC_ARRAY, STALE_VALUES, Builder, builder, cleared_values, diagnostic_array, message_class
 from .qos import qos_profile, subscription_qos
@@ -139,7 +139,6 @@ class _Output:
 
 
 _EVERY_CYCLE, _ON_CHANGE = Publish.EVERY_CYCLE, Publish.ON_CHANGE  # (module globals: read once a cycle each)
-_UNSTABLE = StabilityClass.UNSTABLE  # a verdict at or below it is the model's (not INFEASIBLE or STALE)
 
 
 class HopMonitorNode(Node):
@@ -200,7 +199,8 @@ class HopMonitorNode(Node):
         # ---- inputs: each subscription gets its own profile object (ros.qos: rclpy applies
         # qos_overrides.* in place)
         # an input fixed by a parameter, or the grade from the IMU, has no subscription (input.*_source)
-        self._imu_grade = (ImuGrade(ObserveSettings.from_params(params).mount_rotation_xyzw)
+        self.observe_settings = ObserveSettings.from_params(params)  # observe.*, and the IMU's mount (imu.*)
+        self._imu_grade = (ImuGrade(self.observe_settings.mount_rotation_xyzw)
                            if params["input.grade_source"] == "imu" else None)
         for channel in INPUTS:
             if channel.from_topic(params):
@@ -218,7 +218,6 @@ class HopMonitorNode(Node):
         self.last_result: CycleResult | None = None
 
         # ---- the IMU and the observed modes (observe.enabled): the tracker, its subscription and update timer
-        self.observe_settings = ObserveSettings.from_params(params)
         self.tracker: ImuTracker | None = None
         self.imu_topic: str | None = None  # resolved, when watched
         self._observe_timer = None
@@ -354,8 +353,7 @@ class HopMonitorNode(Node):
         r = self.monitor.step(now_s)
         tracker = self.tracker
         if tracker is not None:
-            if r.verdict <= _UNSTABLE and tracker.prediction_due(r.time_s):  # as the replay (observe_recording)
-                tracker.feed_prediction(r.time_s, predicted_modes(r.modes))
+            tracker.feed_cycle(r)  # its predicted modes, when due (as the replay's observe_recording)
             r.observed = tracker.latest
         self.last_result = r
         self.publish_result(r)
