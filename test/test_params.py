@@ -104,3 +104,17 @@ def test_overrides():
         parse_override("truck.nope=1")
     with pytest.raises(ConfigError, match="NAME=VALUE"):
         parse_override("zeta_sm")
+
+
+def test_float_array_parameters_in_a_file(tmp_path):
+    """A float-array parameter (ParamSpec kind FLOAT_ARRAY): a YAML list of numbers, integers accepted as floats;
+    a bad entry is named by its index, in one line naming the file."""
+    anchor = "      rubber_constant_n_per_m2: 400000.0\n"
+    good = REF.replace(anchor, anchor + "      tyre_table_front_deflection_m: [0, 0.05, 0.1]\n")
+    truck, params = load_truck(_write(tmp_path, good))
+    assert params["truck.tyre_table_front_deflection_m"] == (0.0, 0.05, 0.1)
+    assert truck.tyre_table_front_deflection_m == (0.0, 0.05, 0.1) and truck.tyre_stiffness_rules is None
+    msg = _error(tmp_path, REF.replace(anchor, anchor + "      tyre_table_rear_load_n: [0.0, 1.0e5, .nan]\n"))
+    assert "truck.tyre_table_rear_load_n[2] = nan is not finite" in msg
+    msg = _error(tmp_path, REF.replace(anchor, anchor + "      tyre_table_rear_load_n: 5.0\n"))
+    assert "truck.tyre_table_rear_load_n = 5.0 has the wrong type: expected a list of finite numbers (N)" in msg

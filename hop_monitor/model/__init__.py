@@ -1,7 +1,9 @@
 """The 3-DOF power-hop model (docs/model.md), ROS-free.
 
 ``params``           the parameter schema: every setting declared once (name, type, unit, range, default)
-``truck``            the truck description (``TruckDescription``) and its per-payload ``VehicleParams``
+``truck``            the truck description (``TruckDescription``) and its ``VehicleParams`` per payload
+                     (``at_payload``) and per operating point (``at_operating_point``: load-dependent tyres)
+``tyres``            tyre stiffness from a load-deflection table (§11): ``LoadDeflectionTable``, ``TyreStiffness``
 ``operating_point``  speed, grade, payload, acceleration -> loads, traction, slip (§2) and feasibility
 ``dynamics``         M, C, K and the state matrix (§3)
 ``stability``        eigenvalues -> damping-ratio margin and verdict (§4), vectorised

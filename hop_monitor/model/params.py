@@ -25,6 +25,7 @@ Scalars are typed as rcl types them (``5e3`` is a double, ``yes`` a bool, quoted
 from __future__ import annotations
 
 import math
+import numbers
 import re
 import sys
 from dataclasses import dataclass
@@ -38,6 +39,10 @@ from ..errors import ConfigError
 __all__ = [
     "ParamSpec",
     "spec",
+    "FLOAT_ARRAY",
+    "TYRE_STIFFNESS_MODELS",
+    "TYRE_AXLES",
+    "tyre_table_param_names",
     "MAX_PAYLOAD_FRACTION",
     "SCAN_START_SPEED_MPS",
     "TRUCK_PARAMS",
@@ -77,7 +82,7 @@ class ParamSpec:
     """One parameter: type, allowed range, unit and meaning."""
 
     name: str
-    kind: type  # float, int, bool or str
+    kind: type  # float, int, bool, str, or tuple: a tuple of floats (FLOAT_ARRAY)
     description: str
     unit: str = ""
     lo: float | None = None
@@ -94,10 +99,15 @@ class ParamSpec:
             return "true or false"
         if self.kind is str:
             return "a non-empty string"
+        if self.kind is FLOAT_ARRAY:
+            return "a list of finite numbers" + (f" ({self.unit})" if self.unit else "")
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         bracket = "(" if self.lo_open else "["
         return f"{bracket}{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+
+
+FLOAT_ARRAY = tuple  # ParamSpec.kind of a list of floats (validated to a tuple of floats)
 
 
 def _f(name: str, desc: str, unit: str, lo: float, hi: float, *, lo_open: bool = False,
@@ -105,8 +115,45 @@ def _f(name: str, desc: str, unit: str, lo: float, hi: float, *, lo_open: bool =
     return ParamSpec(name, float, desc, unit, lo, hi, lo_open, default, read_only)
 
 
+def _array(name: str, desc: str, unit: str) -> ParamSpec:
+    """A float-array parameter, empty by default; its shape and order are checked across fields
+    (``truck.TruckDescription.check_consistency``)."""
+    return ParamSpec(name, FLOAT_ARRAY, desc, unit, default=())
+
+
+# How the tyre stiffness is found (docs/model.md §11): the constant k_tf, k_tr, or each axle's load-deflection
+# table's slope at the operating point's static load per tyre.
+TYRE_STIFFNESS_MODELS = ("constant", "load_table")
+TYRE_AXLES = ("front", "rear")
+
+
+def tyre_table_param_names(axle: str) -> dict[str, str]:
+    """The names of ``axle``'s (front, rear) tyre-table parameters, by role: deflection, pressure, load (the
+    table), pressure_in_use, scale."""
+    return {"deflection": f"truck.tyre_table_{axle}_deflection_m", "pressure": f"truck.tyre_table_{axle}_pressure_kpa",
+            "load": f"truck.tyre_table_{axle}_load_n", "pressure_in_use": f"truck.tyre_pressure_{axle}_kpa",
+            "scale": f"truck.tyre_table_scale_{axle}"}
+
+
+def _tyre_table_params(axle: str) -> tuple[ParamSpec, ...]:
+    n = tyre_table_param_names(axle)
+    return (
+        _array(n["deflection"], f"{axle} tyre load-deflection table: radial deflections (strictly increasing, >= 2)",
+               "m"),
+        _array(n["pressure"], f"{axle} tyre load-deflection table: inflation pressures (strictly increasing, >= 1)",
+               "kPa"),
+        _array(n["load"], f"{axle} tyre load-deflection table: load per tyre, one row per pressure, one value per "
+               "deflection (row-major, strictly increasing along a row)", "N"),
+        _f(n["pressure_in_use"], f"{axle} tyre inflation pressure in use (within the table's pressures; unused when "
+           "the stiffness is constant)", "kPa", 0.0, 1.0e4, default=0.0),
+        _f(n["scale"], f"multiplies the {axle} table's slope (what calibration fits)", "", 0.0, 10.0, lo_open=True,
+           default=1.0),
+    )
+
+
 # Truck description (docs/model.md §1, §5). Required: no defaults here, the values
-# live in config/reference_truck.yaml. Ranges are physical plausibility bounds,
+# live in config/reference_truck.yaml -- bar the tyre stiffness model and its tables (§11), which default
+# to the constant stiffness. Ranges are physical plausibility bounds,
 # wide enough for any haul truck, not the reference-study grid.
 TRUCK_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("truck.id", str, "truck identifier, used as diagnostics hardware_id"),
@@ -134,6 +181,11 @@ TRUCK_PARAMS: tuple[ParamSpec, ...] = (
     _f("truck.retarding_power_max_w", "maximum retarding power; 0 means no retarding limit", "W", 0.0, 1.0e8),
     _f("truck.efficiency", "powertrain efficiency eta", "", 0.0, 1.0, lo_open=True),
     _f("truck.rubber_constant_n_per_m2", "Zoz-Brixius rubber constant k_rubber", "N/m^2", 0.0, 1.0e8, lo_open=True),
+    ParamSpec("truck.tyre_stiffness_model", str, "tyre stiffness: constant (k_tf, k_tr) or load_table (each "
+              "axle's load-deflection slope at the static load per tyre, docs/model.md §11)", default="constant",
+              choices=TYRE_STIFFNESS_MODELS),
+    *_tyre_table_params("front"),
+    *_tyre_table_params("rear"),
 )
 
 # Model and monitor settings: all have defaults, so a params file may omit them.
@@ -282,6 +334,8 @@ def validate_value(name: str, value: Any, *, source: str = "") -> Any:
         if spec.choices and value not in spec.choices:
             raise ConfigError(f"{where}{name} = {value!r} is not allowed: expected {spec.range_text()}")
         return value
+    if spec.kind is FLOAT_ARRAY:
+        return _float_array(spec, value, where)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where}{name} = {value!r} has the wrong type: expected a number ({spec.unit or 'dimensionless'})")
     if spec.kind is int:
@@ -297,6 +351,23 @@ def validate_value(name: str, value: Any, *, source: str = "") -> Any:
     if below or above:
         raise ConfigError(f"{where}{name} = {value!r} is out of range: allowed {spec.range_text()}")
     return value
+
+
+def _float_array(spec: ParamSpec, value: Any, where: str) -> tuple[float, ...]:
+    """A list (YAML sequence, rclpy array, numpy vector) of finite numbers -> a tuple of floats; an error
+    names the parameter and the entry's index."""
+    name = spec.name
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__"):
+        raise ConfigError(f"{where}{name} = {value!r} has the wrong type: expected {spec.range_text()}")
+    out = []
+    for i, x in enumerate(value):
+        if isinstance(x, bool) or not isinstance(x, numbers.Real):
+            raise ConfigError(f"{where}{name}[{i}] = {x!r} has the wrong type: expected a number "
+                              f"({spec.unit or 'dimensionless'})")
+        if not math.isfinite(float(x)):
+            raise ConfigError(f"{where}{name}[{i}] = {x!r} is not finite")
+        out.append(float(x))
+    return tuple(out)
 
 
 def _flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -2,7 +2,7 @@
 
 ``point_report`` runs the model's own chain (``stability.evaluate``: operating point §2 -> M, C, K §3 ->
 eigenvalues -> verdict §4) and collects what a reader checks by hand into a ``PointReport``: the
-inputs, the truck at that payload, the operating point, the feasibility checks, every eigenvalue with
+inputs, the truck at that payload, its tyres' loads and stiffness (docs/model.md §11), the operating point, the feasibility checks, every eigenvalue with
 its damping ratio (``stability.damping_ratio``, docs/model.md eq. 4.1) and frequency (eq. 4.2), and
 the verdict. ``PointReport.as_dict`` is the JSON form (field names are the JSON keys).
 """
@@ -19,9 +19,9 @@ from ..errors import HopMonitorError
 from .params import MAX_PAYLOAD_FRACTION
 from .operating_point import Feasibility, grade_percent_to_rad
 from .stability import ModelOptions, damping_ratio, evaluate
-from .truck import load_truck
+from .truck import TruckDescription, VehicleParams, load_truck
 
-__all__ = ["KMH_PER_MPS", "eigenvalue_records", "PointInputs", "PointVehicle", "PointOperatingPoint",
+__all__ = ["KMH_PER_MPS", "eigenvalue_records", "PointInputs", "PointVehicle", "PointTyres", "PointOperatingPoint",
            "PointFeasibility", "PointEigenvalue", "PointChoices", "PointReport", "point_report"]
 
 KMH_PER_MPS = 3.6
@@ -46,6 +46,21 @@ class PointVehicle:
     a_m: float  # CG to front axle
     b_m: float  # CG to rear axle
     h_m: float  # CG height
+
+
+@dataclass(frozen=True, slots=True)
+class PointTyres:
+    """One tyre of each axle at the point (docs/model.md §11): its static load and radial stiffness."""
+
+    stiffness_model: str  # truck.tyre_stiffness_model: "constant" or "load_table"
+    load_per_tyre_front_n: float  # N_f0 / n_f
+    load_per_tyre_rear_n: float  # N_r0 / n_r
+    stiffness_front_n_per_m: float  # k_tf (per tyre)
+    stiffness_rear_n_per_m: float  # k_tr
+    # load_table: is the load within the table's loads? (beyond them the end segment's slope holds, eq. 11.2);
+    # None for a constant stiffness
+    front_load_within_table: bool | None
+    rear_load_within_table: bool | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,6 +123,7 @@ class PointReport:
     truck: str
     inputs: PointInputs
     vehicle: PointVehicle
+    tyres: PointTyres
     operating_point: PointOperatingPoint
     feasibility: PointFeasibility
     eigenvalues: list[PointEigenvalue]  # least damped first; empty when infeasible
@@ -127,6 +143,18 @@ class PointReport:
         return dataclasses.asdict(self)
 
 
+def _tyres(truck: TruckDescription, vp: VehicleParams, load_front_n: float, load_rear_n: float) -> PointTyres:
+    per_front, per_rear = load_front_n / truck.tyres_front, load_rear_n / truck.tyres_rear
+    rules = truck.tyre_stiffness_rules
+    front_in, rear_in = (None, None) if rules is None else (bool(rules[0].covers(per_front)),
+                                                            bool(rules[1].covers(per_rear)))
+    return PointTyres(stiffness_model=truck.tyre_stiffness_model, load_per_tyre_front_n=per_front,
+                      load_per_tyre_rear_n=per_rear,
+                      stiffness_front_n_per_m=float(vp.k_front_n_per_m) / truck.tyres_front,
+                      stiffness_rear_n_per_m=float(vp.k_rear_n_per_m) / truck.tyres_rear,
+                      front_load_within_table=front_in, rear_load_within_table=rear_in)
+
+
 def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
                  config: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
                  accel_mps2: float = 0.0, power_advisory: bool = False) -> PointReport:
@@ -139,8 +167,9 @@ def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
         raise HopMonitorError(f"payload {payload_t:g} t is out of range: allowed [0, "
                               f"{max_payload_kg / 1000:g}] t ({MAX_PAYLOAD_FRACTION:g} x capacity)")
     options = ModelOptions.from_params(params, power_limit_infeasible=not power_advisory)
-    vp = truck.at_payload(payload_t * 1000.0)
-    v = evaluate(vp, speed_mps, grade_percent_to_rad(grade_percent), accel_mps2, options)
+    beta = grade_percent_to_rad(grade_percent)
+    vp = truck.at_operating_point(payload_t * 1000.0, beta, accel_mps2)
+    v = evaluate(vp, speed_mps, beta, accel_mps2, options)
     op, flags = v.op, Feasibility(int(v.flags))
     case = v.case()
     roots = [s for s in case["eigenvalues"] if s == s]  # NaN roots: infeasible, no modes
@@ -151,6 +180,7 @@ def point_report(speed_mps: float, grade_percent: float, payload_t: float, *,
                            grade_deg=math.degrees(float(op.grade_rad)), payload_t=payload_t, accel_mps2=accel_mps2),
         vehicle=PointVehicle(mass_kg=float(vp.mass_kg), iyy_kg_m2=float(vp.iyy_kg_m2), a_m=float(vp.a_m),
                              b_m=float(vp.b_m), h_m=float(vp.h_m)),
+        tyres=_tyres(truck, vp, float(op.load_front_n), float(op.load_rear_n)),
         operating_point=PointOperatingPoint(
             force_rear_n=float(op.force_rear_n), load_front_n=float(op.load_front_n),
             load_rear_n=float(op.load_rear_n), mu=float(op.mu), wheel_numeric=float(op.wheel_numeric),

@@ -1,13 +1,16 @@
-"""Truck description and its payload interpolation (docs/model.md §1, §1.1).
+"""Truck description and its payload interpolation (docs/model.md §1, §1.1, §11).
 
 ``TruckDescription`` is the validated config; ``VehicleParams`` is the truck at
-one payload, with every field a float or a broadcastable numpy array, so the
-same model functions serve one case (the node) and millions (the sweep).
+one payload (``at_payload``) or one operating point (``at_operating_point``: the
+tyre stiffness of a load-table truck follows the static load, §11), with every
+field a float or a broadcastable numpy array, so the same model functions serve
+one case (the node) and millions (the sweep).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -15,9 +18,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigError
-from .params import TRUCK_PARAMS, default_config_path, load_params_file
+from .params import TRUCK_PARAMS, TYRE_AXLES, default_config_path, load_params_file
+from .tyres import TyreStiffness
 
-__all__ = ["TruckDescription", "VehicleParams", "FloatOrArray", "GRAVITY_MPS2", "load_truck", "default_truck"]
+__all__ = ["TruckDescription", "VehicleParams", "AxleLoads", "FloatOrArray", "GRAVITY_MPS2", "load_truck",
+           "default_truck"]
 
 GRAVITY_MPS2 = 9.81  # docs/model.md eq. 1.1
 
@@ -58,9 +63,21 @@ class VehicleParams:
                                 for f in fields(self)})
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class AxleLoads:
+    """Static axle loads N_f0, N_r0 (N, docs/model.md eqs. 2.6-2.7 with eq. 2.19) and the load per tyre."""
+
+    front_n: FloatOrArray
+    rear_n: FloatOrArray
+    per_tyre_front_n: FloatOrArray  # N_f0 / n_f
+    per_tyre_rear_n: FloatOrArray  # N_r0 / n_r
+
+
 @dataclass(frozen=True)
 class TruckDescription:
-    """Validated truck config: empty and full-payload values (docs/model.md §1, §5)."""
+    """Validated truck config: empty and full-payload values (docs/model.md §1, §5), and how the tyre
+    stiffness is found (§11): ``tyre_stiffness_model`` "constant" (k_tf, k_tr) or "load_table" (each axle's
+    load-deflection table; the table fields are empty for a constant truck)."""
 
     id: str
     mass_empty_kg: float
@@ -87,6 +104,17 @@ class TruckDescription:
     retarding_power_max_w: float
     efficiency: float
     rubber_constant_n_per_m2: float
+    tyre_stiffness_model: str = "constant"
+    tyre_table_front_deflection_m: tuple[float, ...] = ()
+    tyre_table_front_pressure_kpa: tuple[float, ...] = ()
+    tyre_table_front_load_n: tuple[float, ...] = ()  # row-major: one row per pressure
+    tyre_pressure_front_kpa: float = 0.0
+    tyre_table_scale_front: float = 1.0
+    tyre_table_rear_deflection_m: tuple[float, ...] = ()
+    tyre_table_rear_pressure_kpa: tuple[float, ...] = ()
+    tyre_table_rear_load_n: tuple[float, ...] = ()
+    tyre_pressure_rear_kpa: float = 0.0
+    tyre_table_scale_rear: float = 1.0
 
     @property
     def payload_capacity_kg(self) -> float:
@@ -100,8 +128,21 @@ class TruckDescription:
         truck.check_consistency(source)
         return truck
 
+    def _tyre_rules(self, where: str) -> tuple[TyreStiffness, TyreStiffness] | None:
+        if self.tyre_stiffness_model != "load_table":
+            return None
+        params = {f"truck.{f.name}": getattr(self, f.name) for f in fields(self)}
+        front, rear = (TyreStiffness.from_params(axle, params, where=where) for axle in TYRE_AXLES)
+        return front, rear
+
+    @cached_property
+    def tyre_stiffness_rules(self) -> tuple[TyreStiffness, TyreStiffness] | None:
+        """(front, rear) load-table stiffness rules (docs/model.md §11); None for a constant-stiffness truck."""
+        return self._tyre_rules("")
+
     def check_consistency(self, source: str) -> None:
         where = f"{source}: " if source else ""
+        self._tyre_rules(where)  # a load-table truck's tables: shapes, order, pressure in range (ConfigError)
         if self.mass_full_kg < self.mass_empty_kg:
             raise ConfigError(f"{where}truck.mass_full_kg = {self.mass_full_kg:g} is out of range: "
                               f"allowed [truck.mass_empty_kg = {self.mass_empty_kg:g}, 2e+06] kg")
@@ -144,6 +185,36 @@ class TruckDescription:
             efficiency=self.efficiency,
             rubber_constant_n_per_m2=self.rubber_constant_n_per_m2,
         )
+
+
+    def static_axle_loads(self, vp: VehicleParams, grade_rad: ArrayLike, accel_mps2: ArrayLike = 0.0) -> AxleLoads:
+        """N_f0, N_r0 of the truck ``vp`` on grade ``grade_rad`` (rad) at acceleration ``accel_mps2`` (m/s^2):
+        the operating point's own equilibrium (docs/model.md eqs. 2.5-2.7, 2.19), so the same numbers."""
+        from .operating_point import equilibrium  # operating_point imports this module
+
+        beta = np.asarray(grade_rad, dtype=np.float64)
+        ax = np.asarray(accel_mps2, dtype=np.float64)
+        m, a, b, h = (np.asarray(x, dtype=np.float64) for x in (vp.mass_kg, vp.a_m, vp.b_m, vp.h_m))
+        rho, r_f, r_r = (np.asarray(x, dtype=np.float64) for x in (vp.rho, vp.r_front_m, vp.r_rear_m))
+        _, N_f, N_r = equilibrium(m * GRAVITY_MPS2, m, ax, np.cos(beta), np.sin(beta), a, b, h, h - r_f, h - r_r, rho)
+        return AxleLoads(N_f, N_r, N_f / vp.n_front, N_r / vp.n_rear)
+
+    def at_operating_point(self, payload_kg: ArrayLike, grade_rad: ArrayLike, accel_mps2: ArrayLike = 0.0) \
+            -> VehicleParams:
+        """The truck carrying ``payload_kg`` on grade ``grade_rad`` (rad) at acceleration ``accel_mps2``
+        (m/s^2), arrays broadcasting: ``at_payload``, and for a load-table truck the axle stiffness totals
+        k_f = n_f k_tf(N_f0 / n_f), k_r = n_r k_tr(N_r0 / n_r) at the static loads (docs/model.md §11,
+        eq. 11.5). A constant-stiffness truck: exactly ``at_payload(payload_kg)``. Loads do not depend on
+        speed. Where no operating point is known (mode labels, the passive model) the level road at rest
+        is used: ``at_operating_point(payload, 0.0)``."""
+        vp = self.at_payload(payload_kg)
+        rules = self.tyre_stiffness_rules
+        if rules is None:
+            return vp
+        front, rear = rules
+        loads = self.static_axle_loads(vp, grade_rad, accel_mps2)
+        return vp.replace(k_front_n_per_m=self.tyres_front * front.stiffness_n_per_m(loads.per_tyre_front_n),
+                          k_rear_n_per_m=self.tyres_rear * rear.stiffness_n_per_m(loads.per_tyre_rear_n))
 
 
 def load_truck(path: str | Path | None = None,

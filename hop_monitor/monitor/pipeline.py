@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..model.margins import cycle_margins, robust_worst_zeta, vehicle_rows
+from ..model.margins import VP_INDEX, cycle_margins, robust_worst_zeta, safe_scan, vehicle_rows
 from ..model.operating_point import Feasibility
 from ..model.params import MAX_PAYLOAD_FRACTION, SCAN_START_SPEED_MPS, spec
 from ..model.routh import cos_table
@@ -43,6 +43,7 @@ _CLASSES = tuple(StabilityClass)
 _INVALID, _BELOW_MIN, _POWER = (int(Feasibility.INVALID_INPUT), int(Feasibility.BELOW_MIN_SPEED),
                                 int(Feasibility.POWER_LIMIT))
 _NO_VERDICT_LEVEL = {_STALE: DiagnosticLevel.STALE, _STANDSTILL: DiagnosticLevel.OK}  # else ERROR (eigen-solve)
+_KF_COLUMN, _KR_COLUMN = VP_INDEX["k_front_n_per_m"], VP_INDEX["k_rear_n_per_m"]  # vehicle rows' tyre springs
 ROBUST_ITERS = 28  # robust margin bisection: iters + 1 halvings of [0, 1], zeta to 2**-29
 EVAL_CHUNK = 4096  # cycles per core pass in the offline replay
 
@@ -265,9 +266,14 @@ class Monitor:
     def _evaluate(self, speed: np.ndarray, accel: np.ndarray, grade: np.ndarray,
                   payload: np.ndarray) -> Evaluation | EvaluationFailure | SplitEvaluation:
         """The model for a batch of cycles: one core pass (operating point, matrices, eigenvalues:
-        ``stability.prepare/finish``), then the compiled safe-speed scan and robust margin."""
+        ``stability.prepare/finish``), then the compiled safe-speed scan and robust margin. The truck at each
+        cycle's operating point (``at_operating_point``: a load-table truck's tyre stiffness at the static
+        loads, docs/model.md §11). Loads do not depend on speed, so the robust members (which scale the row's
+        k) reuse it; the scan's steady speeds (a_x = 0) load the tyres as the cycle does only when a_x = 0,
+        so a load-table truck's scan is redone where a_x != 0 on its steady-state rows."""
         n = speed.size
-        vp = self.truck.at_payload(payload)
+        truck = self.truck
+        vp = truck.at_operating_point(payload, grade, accel)
         try:
             batch = prepare(vp, speed, grade, accel, self.settings.model_options)
             v = finish(batch)
@@ -286,6 +292,16 @@ class Monitor:
         u = self._uncertainty
         cycle_margins(vrows, grade, accel, speed, feasible, self._scan, self._cos_k, u.levels, u.inner, s.full_pitch,
                       s.speed_kind == "wheel", ROBUST_ITERS, self._pivot, first_unclear, worst, growing, *self._scratch)
+        redo = np.flatnonzero(feasible & (accel != 0.0)) if truck.tyre_stiffness_rules is not None else ()
+        if len(redo):
+            level = truck.at_operating_point(payload, grade, 0.0)
+            steady = vrows.copy()  # the cycle's rows with the tyre springs at a_x = 0
+            steady[:, _KF_COLUMN] = np.broadcast_to(level.k_front_n_per_m, (n,))
+            steady[:, _KR_COLUMN] = np.broadcast_to(level.k_rear_n_per_m, (n,))
+            clear = np.empty(self._scan.size, dtype=np.bool_)
+            for r in redo:
+                safe_scan(steady[r], grade[r], self._scan, s.full_pitch, s.speed_kind == "wheel", self._cos_k, clear)
+                first_unclear[r] = clear.size if clear.all() else int(np.argmin(clear))  # the first not clear
         robust = worst - s.zeta_sm
         for r in np.flatnonzero(growing):
             robust[r] = self._growing_margin(vrows[r], vp, r, speed[r], accel[r], grade[r])

@@ -119,11 +119,12 @@ class ModeLabeller:
 
     def passive_modes(self, payload_kg: float) -> list[tuple[complex, str]]:
         """Tyre-only modes of the truck at this payload, to the nearest tonne (well inside the payload
-        sensor's noise), cached: they change only with the load."""
+        sensor's noise), cached: they change only with the load. No operating point here: a load-table
+        truck's tyres at the level-road static load (grade 0, a_x 0; docs/model.md §11)."""
         key = float(round(payload_kg / 1000.0))
         cached = self._passive_cache
         if cached is None or cached[0] != key:
-            pw, pvec = np.linalg.eig(state_matrix(tyre_matrices(self.truck.at_payload(key * 1000.0))))
+            pw, pvec = np.linalg.eig(state_matrix(tyre_matrices(self.truck.at_operating_point(key * 1000.0, 0.0))))
             cached = self._passive_cache = (key, label_modes(pw, pvec, 0.5 * self.truck.wheelbase_m))
         return cached[1]
 

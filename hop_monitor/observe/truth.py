@@ -55,8 +55,9 @@ def model_modes(model: TruckModel) -> dict[str, ModelMode]:
 def passive_truck_at_zeta(zeta_bounce: float, payload_kg: float = REFERENCE_PAYLOAD_KG,
                           vp: VehicleParams | None = None) -> TruckModel:
     """The passive truck (eq. 3.9) at ``payload_kg`` with its tyre damping scaled so that the bounce mode has
-    ``zeta_bounce`` (0 < zeta_bounce <~ 0.3 for the reference truck)."""
-    base = vp if vp is not None else load_truck(None, {})[0].at_payload(payload_kg)
+    ``zeta_bounce`` (0 < zeta_bounce <~ 0.3 for the reference truck). No operating point: a load-table
+    truck's tyres would be at the level-road static load (``at_operating_point(payload_kg, 0.0)``, docs/model.md §11)."""
+    base = vp if vp is not None else load_truck(None, {})[0].at_operating_point(payload_kg, 0.0)
     c_f, c_r = float(base.c_front_n_s_per_m), float(base.c_rear_n_s_per_m)
 
     def model(scale: float) -> TruckModel:

@@ -50,8 +50,8 @@ from ..monitor import (BACKWARD_JUMP_S, IMU_INPUT, INPUTS, OUTPUTS, CycleResult,
                        MessageForm, Monitor, MonitorSettings, OutputChannel, OutputContext, Publish, no_clock_text,
                        status_name, stopped_message)
 from ..monitor import ImuGrade, ImuTracker, ObservedModes, ObserveSettings
-from ..model.params import ALL_PARAMS, NODE_NAME, ParamSpec, default_config_path, is_ros_own, load_params_file, \
-    read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
+from ..model.params import ALL_PARAMS, FLOAT_ARRAY, NODE_NAME, ParamSpec, default_config_path, is_ros_own, \
+    load_params_file, read_params_file, resolve_params_files, ros_params_files, validate_params, validate_value
 from ..model.stability import DiagnosticLevel
 from ..model.truck import TruckDescription
 from .messages import DIAGNOSTIC_ARRAY, STALE_VALUES, Builder, builder, cleared_values, diagnostic_array, message_class
@@ -74,6 +74,8 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
                             read_only=spec.read_only, dynamic_typing=True)
     if spec.choices:
         d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    elif spec.kind is FLOAT_ARRAY:  # a DOUBLE_ARRAY (rclpy types an empty list as a BYTE_ARRAY: [] is accepted)
+        d.additional_constraints = spec.range_text()
     elif spec.kind is float and spec.lo is not None and spec.hi is not None:
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
         if spec.lo_open:
@@ -89,9 +91,17 @@ _SPECS = {p.name: p for p in ALL_PARAMS}
 def _as_declared_type(p: Parameter) -> Parameter:
     """An integer for a float parameter (``-p x:=5000``, ``x: 5000`` in YAML) becomes a double, and a whole
     double for an integer one an integer, so the parameter keeps its declared type (ros2 param get shows
-    a double); anything else is left for the validator, which names the parameter."""
+    a double); a float array given as integers (``[1, 2]``) becomes a DOUBLE_ARRAY, and an empty one (``[]``,
+    which rcl reads as NOT_SET) an empty array; anything else is left for the validator, which names the
+    parameter."""
     spec = _SPECS.get(p.name)
     if spec is None:
+        return p
+    if spec.kind is FLOAT_ARRAY:
+        if p.type_ == Parameter.Type.INTEGER_ARRAY:
+            return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in p.value])
+        if p.type_ == Parameter.Type.NOT_SET:
+            return Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [])
         return p
     if spec.kind is float and p.type_ == Parameter.Type.INTEGER:
         return Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))

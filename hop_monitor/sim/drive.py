@@ -225,7 +225,7 @@ class _Models:
 
     def __init__(self, truck: TruckDescription, options: ModelOptions) -> None:
         self.truck, self.options = truck, options
-        self._vp: dict[float, VehicleParams] = {}
+        self._vp: dict[tuple[float, ...], VehicleParams] = {}
         self._models: dict[tuple, TruckModel] = {}
         self._holds: dict[int, _Hold] = {}
 
@@ -235,17 +235,20 @@ class _Models:
             self._holds[key] = _Hold.of(model, dt_s)
         return self._holds[key]
 
-    def vp(self, payload_kg: float) -> VehicleParams:
-        if payload_kg not in self._vp:
-            self._vp[payload_kg] = self.truck.at_payload(payload_kg)
-        return self._vp[payload_kg]
+    def vp(self, payload_kg: float, grade_rad: float, accel_mps2: float) -> VehicleParams:
+        """The truck at that operating point: a load-table truck's tyre springs follow the static load
+        (docs/model.md §11); a constant-stiffness truck is the same at every grade and acceleration."""
+        key = (payload_kg, grade_rad, accel_mps2) if self.truck.tyre_stiffness_rules is not None else (payload_kg,)
+        if key not in self._vp:
+            self._vp[key] = self.truck.at_operating_point(payload_kg, grade_rad, accel_mps2)
+        return self._vp[key]
 
     def at(self, speed_mps: float, grade_rad: float, payload_kg: float, accel_mps2: float,
            moving: bool) -> TruckModel:
         key = (speed_mps, grade_rad, payload_kg, accel_mps2) if moving else (0.0, grade_rad, payload_kg, 0.0)
         model = self._models.get(key)
         if model is None:
-            vp = self.vp(payload_kg)
+            vp = self.vp(payload_kg, grade_rad, key[3])  # standing: a_x 0
             model = None
             if moving:
                 o = self.options

@@ -91,8 +91,8 @@ def run_simulation(setup: SimulationSetup, *, config: str | Path | None = None,
         raise ConfigError(f"payload {setup.payload_t:g} t is out of range: allowed [0, {max_payload_kg / 1000:g}] t "
                           f"({MAX_PAYLOAD_FRACTION:g} x capacity)")
     options = ModelOptions.from_params(params, power_limit_infeasible=False)
-    vp = truck.at_payload(setup.payload_t * 1000.0)
     speed, beta = setup.speed_kmh / KMH_PER_MPS, float(grade_percent_to_rad(setup.grade_percent))
+    vp = truck.at_operating_point(setup.payload_t * 1000.0, beta, setup.accel_mps2)  # a load table's k (§11)
     op = operating_point(vp, speed, beta, setup.accel_mps2, power_includes_slip=options.power_includes_slip,
                          speed_kind=options.speed_kind)
     model = truck_model(vp, op, full_pitch=options.full_pitch, blocking_flags=int(options.blocking_flags))

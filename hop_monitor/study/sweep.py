@@ -42,7 +42,8 @@ from ..staging import clear_stage
 
 __all__ = ["AXES", "GRADE_AXES", "SPEED_AXES", "MODEL_KEYS", "PRESETS", "GRID_SCHEMA", "CHUNK_SCHEMA", "FLAGS",
            "Grid", "Scenario", "ChunkResult", "load_grid", "default_grid_path", "preset_grid_path", "run_sweep",
-           "chunk_result", "chunk_operating_points", "write_chunk", "read_chunk", "scenario_params", "SweepResult",
+           "chunk_result", "chunk_operating_points", "beta_of_chunk", "tyre_load_factors", "write_chunk", "read_chunk",
+           "scenario_params", "SweepResult",
            "choices"]
 
 # Axis order of every case index: the chunk axes first (grade, speed), then the operating-point
@@ -446,11 +447,33 @@ def scenario_params(truck: TruckDescription, sc: Scenario, index: tuple[np.ndarr
     vp = base.replace(
         rho=vals["rolling_resistance"], h_m=vals["h_m"], a_m=a, b_m=truck.wheelbase_m - a,
         iyy_kg_m2=vals["iyy_kg_m2"],
-        k_front_n_per_m=truck.tyres_front * vals["tyre_stiffness_front_n_per_m"],
-        k_rear_n_per_m=truck.tyres_rear * vals["tyre_stiffness_rear_n_per_m"],
         c_front_n_s_per_m=truck.tyres_front * vals["tyre_damping_front_n_s_per_m"],
         c_rear_n_s_per_m=truck.tyres_rear * vals["tyre_damping_rear_n_s_per_m"])
-    return vp, sc.speed_mps(vals[names[1]]), sc.grade_rad(vals[names[0]])
+    grade = sc.grade_rad(vals[names[0]])
+    factor_f, factor_r = tyre_load_factors(truck, sc, vp, grade)
+    vp = vp.replace(k_front_n_per_m=truck.tyres_front * vals["tyre_stiffness_front_n_per_m"] * factor_f,
+                    k_rear_n_per_m=truck.tyres_rear * vals["tyre_stiffness_rear_n_per_m"] * factor_r)
+    return vp, sc.speed_mps(vals[names[1]]), grade
+
+
+def tyre_load_factors(truck: TruckDescription, sc: Scenario, vp: VehicleParams, grade_rad: Any,
+                      loads: tuple[Any, Any] | None = None) -> tuple[Any, Any]:
+    """(front, rear) multipliers of a stiffness axis value at each case (docs/model.md §11, eq. 11.6): 1.0 for a
+    constant-stiffness truck; for a load-table truck an axis value k_grid (N/m per tyre) is the table scaled so
+    that its slope at the truck's level-road static load (grade 0, a_x 0, the scenario's payload) is k_grid, so
+    k(case) = k_grid x slope(N(case)) / slope(N_level). ``loads``: the cases' (N_f0, N_r0) when known, else
+    computed from ``vp`` on ``grade_rad`` (the sweep's steady state, a_x 0)."""
+    rules = truck.tyre_stiffness_rules
+    if rules is None:
+        return 1.0, 1.0
+    front, rear = rules
+    level = truck.static_axle_loads(truck.at_payload(sc.payload_t * 1000.0), 0.0, 0.0)
+    if loads is None:
+        here = truck.static_axle_loads(vp, grade_rad, 0.0)
+        loads = (here.front_n, here.rear_n)
+    with np.errstate(all="ignore"):  # infeasible cases (no load) are never classified by their k
+        return (front.stiffness_n_per_m(loads[0] / truck.tyres_front) / front.stiffness_n_per_m(level.per_tyre_front_n),
+                rear.stiffness_n_per_m(loads[1] / truck.tyres_rear) / rear.stiffness_n_per_m(level.per_tyre_rear_n))
 
 
 # the tyre springs and dampers zeroed: M, C, K are affine in them (chunk_result's bases)
@@ -459,6 +482,11 @@ _NO_TYRES = dict(k_front_n_per_m=0.0, k_rear_n_per_m=0.0, c_front_n_s_per_m=0.0,
 
 def _flat9(x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.reshape(-1, 9))
+
+
+def beta_of_chunk(sc: Scenario, chunk: tuple[int, int]) -> float:
+    """The grade (rad) of the chunk's grade index chunk[0]."""
+    return float(sc.grade_rad(sc.axes[sc.names[0]][chunk[0]]))
 
 
 def chunk_operating_points(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int],
@@ -471,7 +499,7 @@ def chunk_operating_points(truck: TruckDescription, sc: Scenario, chunk: tuple[i
     R, H, A = R.ravel(), H.ravel(), A.ravel()
     vp = base.replace(rho=R, h_m=H, a_m=A, b_m=truck.wheelbase_m - A, **_NO_TYRES)
     V = float(sc.speed_mps(ax[sc.names[1]][chunk[1]]))
-    beta = float(sc.grade_rad(ax[sc.names[0]][chunk[0]]))
+    beta = beta_of_chunk(sc, chunk)
     with np.errstate(all="ignore"):
         op = operating_point(vp, V, beta, 0.0, power_includes_slip=options.power_includes_slip,
                              speed_kind=options.speed_kind)
@@ -513,6 +541,13 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
         mkf, mkr = unit(k_front_n_per_m=1.0), unit(k_rear_n_per_m=1.0)
         mcf, mcr = unit(c_front_n_s_per_m=1.0), unit(c_rear_n_s_per_m=1.0)
     clean = lambda x: np.where(feasible[:, None], _flat9(x), 0.0)  # noqa: E731
+    # a load-table truck: each op row's stiffness axis values scaled to its loads (tyre_load_factors); K is affine
+    # in k, so the row's unit stiffness bases take the factor and _classify_grid is unchanged
+    kf_basis, kr_basis = mkf.stiffness, mkr.stiffness
+    if truck.tyre_stiffness_rules is not None:
+        factor_f, factor_r = tyre_load_factors(truck, sc, vp, beta_of_chunk(sc, chunk),
+                                               (op.load_front_n, op.load_rear_n))
+        kf_basis, kr_basis = kf_basis * factor_f[:, None, None], kr_basis * factor_r[:, None, None]
     n_chunk = int(np.prod(shape[2:]))
     counts = np.zeros(4, dtype=np.int64)
     width = max(shape[2:])
@@ -522,7 +557,7 @@ def chunk_result(truck: TruckDescription, sc: Scenario, chunk: tuple[int, int], 
     n_unstable = np.zeros(1, dtype=np.int64)
     op_axes = np.stack(np.unravel_index(np.arange(len(R)), shape[2:5])).astype(np.int64)
     classes = np.empty(n_chunk if keep_classes else 0, dtype=np.int8)
-    _classify_grid(clean(m0.stiffness), clean(mkf.stiffness), clean(mkr.stiffness), clean(m0.damping),
+    _classify_grid(clean(m0.stiffness), clean(kf_basis), clean(kr_basis), clean(m0.damping),
                    clean(mcf.damping), clean(mcr.damping), feasible, op_axes, float(base.mass_kg),
                    ax["iyy_kg_m2"], truck.tyres_front * ax["tyre_stiffness_front_n_per_m"],
                    truck.tyres_rear * ax["tyre_stiffness_rear_n_per_m"],
