@@ -25,6 +25,7 @@ from .monitor import IMU_INPUT, INPUTS, OUTPUTS
 from .model.point import KMH_PER_MPS, PointReport, point_report
 from .model.stability import ModelOptions
 from .model.truck import load_truck
+from .calibration import cli_calibrate
 from .sim import cli_simulate
 
 _STARTED = time.perf_counter()  # the command's start, for the whole-command time it prints
@@ -295,7 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Write /speed (m/s), /grade (%), /payload (t) as std_msgs/Float64 into a rosbag2 "
                                     "bag (metadata v9, message definitions embedded), reproducibly from --seed.\n\n"
                                     "Scenarios:\n" + "\n".join(f"  {k:22s} {v}" for k, v in _scenarios().items()),
-                        epilog="Example: hop-monitor synth haul_cycle --out my_haul_cycle --storage sqlite3")
+                        epilog="Examples:\n  hop-monitor synth haul_cycle --out my_haul_cycle --storage sqlite3\n"
+                               "  hop-monitor synth long_haul --truck config/true_truck_example.yaml --out true_haul")
     sy.add_argument("scenario", choices=list(_scenarios()), metavar="SCENARIO", help="one of: " + ", ".join(_scenarios()))
     sy.add_argument("--out", type=_out_path("bag"), required=True, metavar="BAG", help="bag directory to create")
     sy.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
@@ -308,6 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     sy.add_argument("--no-imu", action="store_true",
                     help="no /imu (by default the scenario truck's frame IMU is simulated at 100 Hz: "
                          "sensor_msgs/Imu, the observed modes' input)")
+    sy.add_argument("--truck", metavar="YAML", default=None,
+                    help="the truck whose IMU is simulated: this params file's (default: the scenario's own). "
+                         "A 'true' truck for calibration, e.g. config/true_truck_example.yaml")
     sy.add_argument("--overwrite", action="store_true")
     sy.add_argument("--compress", action="store_true", help="zstd compression as ros2 bag record does it: MCAP zstd chunks (every MCAP reader opens it); sqlite3: rosbag2 file compression (.db3.zstd)")
     sy.set_defaults(func=_cmd_synth)
@@ -316,13 +321,27 @@ def build_parser() -> argparse.ArgumentParser:
                         formatter_class=argparse.RawDescriptionHelpFormatter,
                         description="Feed a rosbag2 bag (sqlite3 or MCAP) through the node's own core in message-time "
                                     "order, a cycle every 1/monitor.rate_hz of bag time, and write timeline.csv, "
-                                    "summary.json, report.png and results_bag/ (inputs + every output topic).",
+                                    "summary.json, report.png and results_bag/ (inputs + every output topic).\n\n"
+                                    "Two truck files side by side (--config A.yaml --compare-config B.yaml): the bag is\n"
+                                    "replayed a second time, the same way, under B, with observe.enabled false (the IMU's\n"
+                                    "observed modes do not depend on the truck file: A's run has them). A's outputs stay\n"
+                                    "as they are; timeline.csv gains two last columns, compare_margin and compare_verdict;\n"
+                                    "summary.json a 'compare' section (B's time and distance per verdict, its warning\n"
+                                    "episodes, the cycles whose verdicts differ); report.png B's margin on A's axes. The\n"
+                                    "results bag and observed_modes.csv are A's. --set applies to both files.",
                         epilog="Examples:\n  hop-monitor replay bags/synth/haul_cycle --out replay_haul\n  hop-monitor replay bags/synth/haul_cycle --estimator filterpy --no-bag --no-plot\n"
-                               "  hop-monitor replay truck7.mcap_dir --speed-topic /can/speed --set input.grade_unit=degrees")
+                               "  hop-monitor replay truck7.mcap_dir --speed-topic /can/speed --set input.grade_unit=degrees\n"
+                               "  hop-monitor replay bags/synth/haul_cycle --compare-config config/true_truck_example.yaml "
+                               "--out replay_cmp\n"
+                               "      (the reference truck, as --config defaults to, beside the 'true' truck: e.g. a "
+                               "starting file and the one hop-monitor calibrate wrote)")
     rp.add_argument("bag", metavar="BAG", help="rosbag2 bag directory")
     rp.add_argument("--out", type=_out_path("dir"), default=None, metavar="DIR",
                     help="output directory (default: replay_<bag name>)")
     rp.add_argument("--config", metavar="YAML", help="truck/monitor params file (default: reference truck)")
+    rp.add_argument("--compare-config", metavar="YAML", default=None,
+                    help="a second truck/monitor params file: the margin and verdicts under it beside --config's "
+                         "(same bag, same cycles; see above)")
     rp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
     for ch in INPUTS:  # --speed-topic, --grade-topic, --payload-topic
         rp.add_argument(f"--{ch.name}-topic", default=f"/{ch.topic}", metavar="TOPIC",
@@ -388,6 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default 10)")
     dm.set_defaults(func=_cmd_demo)
     cli_simulate.add_parser(sub)
+    cli_calibrate.add_parser(sub)
     return p
 
 
@@ -436,40 +456,77 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     from .bags import write_synth
     info = write_synth(args.out, args.scenario, seed=args.seed, storage=args.storage, rate_hz=args.rate_hz,
                        duration_s=args.duration, overwrite=args.overwrite, compress=args.compress,
-                       imu=not args.no_imu)
+                       imu=not args.no_imu, truck_config=args.truck)
+    if args.truck is not None and args.no_imu:
+        print(f"note: --truck {args.truck} has no effect with --no-imu (the telemetry does not depend on the truck)")
     print(f"wrote {args.out} ({args.storage}): {info['description']}; {info['duration_s']:.0f} s at "
           f"{info['rate_hz']:g} Hz, seed {info['seed']}"
-          + (f"; meant for truck overrides {info['truck_overrides']}" if info["truck_overrides"] else ""))
+          + (f"; meant for truck overrides {info['truck_overrides']}" if info["truck_overrides"] else "")
+          + (f"; IMU of the truck in {info['imu_truck']}" if info["imu_truck"] else ""))
     return 0
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from .bags import replay, write_replay_outputs
+    """The bag through ``bags.replay`` and its outputs. With --compare-config the bag is replayed a second
+    time through the very same ``bags.replay`` under that file, with observe.enabled false to save time (the
+    IMU's observed modes do not depend on the truck file: the first run's stand for both), and
+    ``bags.compare_replays`` sets the two side by side; the compare file is checked before anything runs."""
+    from .bags import compare_replays, config_label, replay, write_replay_outputs
+    from .errors import ConfigError
+    from .model.params import default_config_path
     overrides = dict(parse_override(o) for o in args.set)
     out = args.out or f"replay_{Path(args.bag).name}"
     bag_dir, out_dir = Path(args.bag).resolve(), Path(out).resolve()
     if out_dir == bag_dir or bag_dir in out_dir.parents:
         raise HopMonitorError(f"--out {out}: would write into (or over) the bag being replayed, {args.bag}; "
                               "choose a directory outside it")
-    bar = None
+    main_config = args.config if args.config is not None else str(default_config_path())
+    if args.compare_config is not None:  # before any replay: a bad file costs nothing and writes nothing
+        try:
+            _, compare_params = load_truck(args.compare_config, overrides)
+        except HopMonitorError as exc:
+            raise type(exc)(f"--compare-config: {exc}") from None
+        _, main_params = load_truck(args.config, overrides)
+        if compare_params["monitor.rate_hz"] != main_params["monitor.rate_hz"]:
+            raise ConfigError(f"--compare-config {args.compare_config}: monitor.rate_hz "
+                              f"{compare_params['monitor.rate_hz']:g} differs from {main_config}'s "
+                              f"{main_params['monitor.rate_hz']:g}: a side-by-side needs the same cycles")
+    open_bars: list[Any] = []
 
-    def progress(done: int, total: int) -> None:  # the bar appears once the bag has been read
-        nonlocal bar
-        _check_interrupted()
-        if args.no_progress:
-            return
-        if bar is None:
-            from tqdm import tqdm
-            bar = tqdm(total=total, unit="cycle", desc="replay", unit_scale=True)
-        bar.n = done
-        bar.refresh()
+    def progress_bar(desc: str):  # the bar appears once the bag has been read
+        bar = None
+
+        def progress(done: int, total: int) -> None:
+            nonlocal bar
+            _check_interrupted()
+            if args.no_progress:
+                return
+            if bar is None:
+                from tqdm import tqdm
+                bar = tqdm(total=total, unit="cycle", desc=desc, unit_scale=True)
+                open_bars.append(bar)
+            bar.n = done
+            bar.refresh()
+        return progress
+    imu_topic = getattr(args, f"{IMU_INPUT.name}_topic")
+    how = {"topics": {ch.name: getattr(args, f"{ch.name}_topic") for ch in INPUTS}, "estimator": args.estimator,
+           "imu_topic": imu_topic}
     t0 = time.perf_counter()
-    res = replay(args.bag, config=args.config, overrides=overrides,
-                 topics={ch.name: getattr(args, f"{ch.name}_topic") for ch in INPUTS},
-                 progress=progress, estimator=args.estimator, imu_topic=getattr(args, f"{IMU_INPUT.name}_topic"),
-                 imu_required=getattr(args, f"{IMU_INPUT.name}_topic") != f"/{IMU_INPUT.topic}")
+    res = replay(args.bag, config=args.config, overrides=overrides, progress=progress_bar("replay"),
+                 imu_required=imu_topic != f"/{IMU_INPUT.topic}", **how)
     wall = time.perf_counter() - t0
-    if bar:
+    compare = comparison = None
+    if args.compare_config is not None:
+        for bar in open_bars:  # one bar at a time
+            bar.close()
+        try:
+            compare = replay(args.bag, config=args.compare_config, overrides={**overrides, "observe.enabled": False},
+                             progress=progress_bar("compare"), **how)
+            comparison = compare_replays(res, compare, main_config=main_config, compare_config=args.compare_config)
+        except HopMonitorError as exc:
+            raise type(exc)(f"--compare-config {args.compare_config}: {exc}") from None
+    compare_wall = time.perf_counter() - t0 - wall
+    for bar in open_bars:
         bar.close()
     _check_interrupted()  # before any output is written
     bars: dict[str, Any] = {}
@@ -485,14 +542,15 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             bars[stage] = tqdm(total=total, unit="cycle", desc=stage, unit_scale=True)
         bars[stage].n = done
         bars[stage].refresh()
+    t_out = time.perf_counter()
     summ = write_replay_outputs(res, out, results_bag=not args.no_bag, storage=args.storage, plot=not args.no_plot,
-                                progress=out_progress)
+                                progress=out_progress, compare=compare, comparison=comparison)
     for b in bars.values():
         b.close()
     whole = time.perf_counter() - _STARTED
     span = summ["duration_s"]
     print(f"{span:.1f} s of bag, {summ['cycles']} cycles: analysis {wall:.2f} s ({span / wall:.0f}x real time), "
-          f"outputs {time.perf_counter() - t0 - wall:.2f} s, whole command {whole:.2f} s ({span / whole:.0f}x)")
+          f"outputs {time.perf_counter() - t_out:.2f} s, whole command {whole:.2f} s ({span / whole:.0f}x)")
     print("time in verdict: " + ", ".join(f"{k} {v:.1f} s" for k, v in summ["time_s"].items()))
     if summ["worst_margin"]:
         w = summ["worst_margin"]
@@ -508,9 +566,32 @@ def _cmd_replay(args: argparse.Namespace) -> int:
               f"hop detected: {obs['hops_detected']} episode(s)"
               + "".join(f"\n  hop at {e['start_s']:.0f}-{e['end_s']:.0f} s: {e['reason']}" for e in obs["hop_episodes"][:5]))
     else:
-        print(f"observed modes: none (no messages on {getattr(args, f'{IMU_INPUT.name}_topic')}"
+        print(f"observed modes: none (no messages on {imu_topic}"
               + ("" if overrides.get("observe.enabled", True) else "; observe.enabled is false") + ")")
-    print(f"outputs in {out}/: timeline.csv" + (" observed_modes.csv" if obs else "") + " summary.json"
+    cmp = summ.get("compare")
+    if cmp:
+        a, b = config_label(cmp["main_config"]), config_label(cmp["config"])
+        verdicts = [v for v in ("STABLE", "POTENTIALLY_UNSTABLE", "UNSTABLE", "INFEASIBLE", "STALE")
+                    if v in summ["time_s"] or v in cmp["time_s"]]
+        name_w = max(len(a), len(b), len("file"))
+        truck_w = max(len(summ["truck"]), len(cmp["truck"]), len("truck"))
+        print(f"side by side, the same {cmp['cycles']} cycles (compare replay {compare_wall:.2f} s, without the "
+              "observed modes: the IMU's do not depend on the truck file):")
+        print(f"  {'file':<{name_w}}  {'truck':<{truck_w}}" + "".join(f"  {v:>{max(len(v), 9)}}" for v in verdicts)
+              + "  warnings  worst margin")
+        for name, s in ((a, summ), (b, cmp)):
+            worst = f"{s['worst_margin']['margin']:+12.4f}" if s["worst_margin"] else f"{'n/a':>12}"
+            print(f"  {name:<{name_w}}  {s['truck']:<{truck_w}}"
+                  + "".join(f"  {s['time_s'].get(v, 0.0):>{max(len(v), 9) - 2}.1f} s" for v in verdicts)
+                  + f"  {s['warnings_raised']:>8}  {worst}")
+        diffs = "; ".join(f"{d['main']} under {a}, {d['compare']} under {b}: {d['cycles']} ({d['time_s']:.1f} s)"
+                          for d in cmp["verdict_differences"][:6])
+        print(f"verdicts differ in {cmp['cycles_differing']} of {cmp['cycles']} cycles" + (f": {diffs}" if diffs else "")
+              + ("; ... (all in summary.json)" if len(cmp["verdict_differences"]) > 6 else ""))
+        print(f"warning raised under {a} only: {cmp['warning_cycles_main_only']} cycles; under {b} only: "
+              f"{cmp['warning_cycles_compare_only']} cycles")
+    print(f"outputs in {out}/: timeline.csv" + (" (+ compare_margin, compare_verdict)" if cmp else "")
+          + (" observed_modes.csv" if obs else "") + " summary.json"
           + ("" if args.no_plot else " report.png") + ("" if args.no_bag else " results_bag/"))
     return 0
 
@@ -555,7 +636,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(duration_s=args.duration, forever=args.forever, speedup=args.speedup)
 
 
-_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay", "simulate", "play")  # play: also its own, once playing; record and demo: their own
+_OFFLINE_COMMANDS = ("point", "sweep", "synth", "replay", "simulate", "calibrate", "play")  # play: also its own, once playing; record and demo: their own
 
 
 class _Terminated(KeyboardInterrupt):

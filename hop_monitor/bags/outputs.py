@@ -1,6 +1,12 @@
 """The offline replay's files (no ROS imports): timeline.csv, summary.json, report.png and the results bag,
 staged in ``out/.replay-partial/`` and renamed in once all are complete.
 
+With a second params file (``compare``: the same bag's replay under it, ``replay.compare_replays``), the
+files gain, and change nothing they already hold: timeline.csv two last columns (``COMPARE_TIMELINE_FIELDS``:
+the compare file's margin and verdict in the same cycle), summary.json a last ``compare`` section
+(``ReplayComparison.as_json``), report.png the compare file's margin on the margin panel, the legend naming
+both files. observed_modes.csv and the results bag are the main file's alone.
+
 The results bag holds the inputs exactly as recorded and every output of ``monitor.OUTPUTS`` as the node
 publishes it: the channel's topic (as ``monitor.RESULTS_NODE_NAME``), message type, QoS and Publish rule.
 """
@@ -22,34 +28,42 @@ from ..monitor import (INPUTS, OBSERVED_FIELDS, OBSERVED_LABELS, OUTPUTS, RESULT
 from ..staging import clear_stage
 from .messages import TYPESTORE, Builder, builder
 from .qos import rosbags_qos
-from .replay import ReplayResult, series, summarize
+from .replay import ReplayComparison, ReplayResult, series, summarize
 from .storage import WRITTEN_BY, discard_partial, not_our_bag, open_writer, remove_bag
 
-__all__ = ["Progress", "TIMELINE_FIELDS", "OBSERVED_TIMELINE_FIELDS", "write_timeline", "write_observed_timeline", "write_results_bag", "write_replay_outputs"]
+__all__ = ["Progress", "TIMELINE_FIELDS", "COMPARE_TIMELINE_FIELDS", "OBSERVED_TIMELINE_FIELDS", "write_timeline",
+           "write_observed_timeline", "write_results_bag", "write_replay_outputs", "config_label"]
 
 Progress = Callable[[str, int, int], None]  # (stage, done, total)
 
 TIMELINE_FIELDS = ("t_s", "stamp_ns", "verdict", "raw_class", "level", "margin", "robust_margin", "zeta_min",
                    "frequency_hz", "growth_rate_per_s", "max_safe_speed_mps", "speed_mps", "accel_mps2",
                    "grade_percent", "payload_t", "message")
+COMPARE_TIMELINE_FIELDS = ("compare_margin", "compare_verdict")  # after TIMELINE_FIELDS, with a compare file
 
 
-def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = None) -> None:
-    """timeline.csv: one row per cycle (``TIMELINE_FIELDS``; margins with every digit, readings to 6)."""
+def write_timeline(res: ReplayResult, path: Path, progress: Progress | None = None,
+                   compare: ReplayResult | None = None) -> None:
+    """timeline.csv: one row per cycle (``TIMELINE_FIELDS``; margins with every digit, readings to 6); with
+    ``compare`` (the same cycles under a second params file) ``COMPARE_TIMELINE_FIELDS`` after them."""
     s = series(res)
+    extra = compare.results if compare is not None else None
     n = len(res.results)
     g = lambda x: "nan" if not np.isfinite(x) else f"{x:.6g}"  # noqa: E731
     tmp = path.with_name(f".{path.name}.partial")  # ``path`` appears only complete
     try:
         with tmp.open("w", newline="") as fh:
             w = csv.writer(fh)
-            w.writerow(TIMELINE_FIELDS)
+            w.writerow(TIMELINE_FIELDS + (COMPARE_TIMELINE_FIELDS if extra is not None else ()))
             for i, r in enumerate(res.results):
-                w.writerow([f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name,
-                            r.level.name, repr(r.margin), repr(r.robust_margin), repr(r.zeta_min),
-                            repr(r.frequency_hz), repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps),
-                            g(s["speed_mps"][i]), g(s["accel_mps2"][i]), g(s["grade_percent"][i]),
-                            g(s["payload_t"][i]), r.message])
+                row = [f"{s['t_s'][i]:.3f}", int(round(r.time_s * 1e9)), r.verdict.name, r.raw_class.name,
+                       r.level.name, repr(r.margin), repr(r.robust_margin), repr(r.zeta_min),
+                       repr(r.frequency_hz), repr(r.growth_rate_per_s), repr(r.max_safe_speed_mps),
+                       g(s["speed_mps"][i]), g(s["accel_mps2"][i]), g(s["grade_percent"][i]),
+                       g(s["payload_t"][i]), r.message]
+                if extra is not None:
+                    row += [repr(extra[i].margin), extra[i].verdict.name]
+                w.writerow(row)
                 if progress and (i % 2000 == 0 or i == n - 1):
                     progress("timeline.csv", i + 1, n)
         tmp.replace(path)
@@ -167,13 +181,20 @@ def write_results_bag(res: ReplayResult, path: Path, storage: str = "mcap", comp
 
 # ---------------------------------------------------------------- all of them
 def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag: bool = True,
-                         storage: str = "mcap", plot: bool = True, progress: Progress | None = None) -> dict[str, Any]:
+                         storage: str = "mcap", plot: bool = True, progress: Progress | None = None,
+                         compare: ReplayResult | None = None,
+                         comparison: ReplayComparison | None = None) -> dict[str, Any]:
     """timeline.csv, summary.json, report.png and results_bag/ in ``out_dir``; returns the summary.
+
+    ``compare`` and ``comparison`` (both or neither): the same bag's replay under a second params file and
+    ``compare_replays`` of the two; they add the compare columns, section and margin line (module docstring).
 
     All are written in ``out_dir/.replay-partial/`` and renamed into ``out_dir`` once all are complete,
     summary.json last (the "complete" marker): an interrupted or failed run leaves none of them. Outputs of
     an earlier run in ``out_dir`` are removed first, by name, summary.json first; an existing results_bag/
     only if it is a bag hop-monitor wrote (anything else there is refused: BagError, nothing touched)."""
+    if (compare is None) != (comparison is None):
+        raise ValueError("write_replay_outputs: compare and comparison go together (replay.compare_replays)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = ("summary.json", "timeline.csv", "observed_modes.csv", "report.png")
@@ -194,16 +215,23 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
     stage.mkdir()
     try:
         summ = summarize(res)
-        write_timeline(res, stage / "timeline.csv", progress)
+        if comparison is not None:
+            summ["compare"] = comparison.as_json()
+        write_timeline(res, stage / "timeline.csv", progress, compare)
         if res.observed:
             write_observed_timeline(res, stage / "observed_modes.csv")
         if plot:
-            from ..study.plots import replay_report
+            from ..study.plots import ComparedMargin, replay_report
             s = series(res)
+            versus = f" vs truck {comparison.truck}" if comparison is not None else ""
+            title = f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id}{versus})"
+            compared = None
+            if comparison is not None:
+                compared = ComparedMargin(config_label(comparison.main_config), config_label(comparison.config),
+                                          series(compare)["margin"])
             replay_report(s["t_s"], s, np.array([r.verdict.name for r in res.results]), res.settings.zeta_sm,
-                          f"hop_monitor replay: {Path(res.info['path']).name} (truck {res.truck.id})",
-                          stage / "report.png", hysteresis=res.settings.hysteresis,
-                          observed=_observed_series(res) if res.observed else None)
+                          title, stage / "report.png", hysteresis=res.settings.hysteresis,
+                          observed=_observed_series(res) if res.observed else None, compare=compared)
         if results_bag:
             write_results_bag(res, stage / "results_bag", storage, progress=progress)
         (stage / "summary.json").write_text(json.dumps(summ, indent=2))
@@ -215,6 +243,12 @@ def write_replay_outputs(res: ReplayResult, out_dir: str | Path, *, results_bag:
     finally:
         _clear_partial_dir(stage, files, strict=False)
     return summ
+
+
+def config_label(path: str | Path) -> str:
+    """A params file as the report and the printed summary name it: as given, or its file name if absolute."""
+    p = Path(path)
+    return p.name if p.is_absolute() else str(path)
 
 
 def _clear_partial_dir(stage: Path, files: tuple[str, ...], strict: bool) -> None:

@@ -2,7 +2,8 @@
 summary of what it said.
 
 ``replay`` feeds a bag in message-time order, ticking at ``monitor.rate_hz`` of message time, so offline
-and live verdicts agree; ``summarize`` gives the time and distance in each verdict and the warning episodes.
+and live verdicts agree; ``summarize`` gives the time and distance in each verdict and the warning episodes;
+``compare_replays`` sets the same bag's replay under a second params file beside it (``ReplayComparison``).
 Its files (timeline, results bag, report) are ``bags.outputs``.
 """
 
@@ -22,7 +23,8 @@ from ..monitor import (BACKENDS, OBSERVED_LABELS, CycleResult, ImuTracker, Monit
 from .imu import IMU_TOPIC, read_imu, with_imu_grade
 from .inputs import InputMessages, gc_paused, read_inputs
 
-__all__ = ["ReplayResult", "replay", "series", "summarize", "summarize_observed"]
+__all__ = ["ReplayResult", "replay", "series", "summarize", "summarize_observed", "ReplayComparison",
+           "VerdictDifference", "compare_replays"]
 
 
 @dataclass
@@ -194,3 +196,82 @@ def summarize_observed(res: ReplayResult) -> dict[str, Any]:
     return {"topic": res.info["topics"].get("imu"), "updates": len(obs), "update_period_s": round(period, 6),
             "states": states, "modes": modes, "hop_episodes": episodes, "hops_detected": len(episodes),
             "imu_accepted": last.accepted, "imu_rejected": dict(last.rejected), "imu_gaps": last.gaps}
+
+
+# ---------------------------------------------------------------- two params files side by side
+@dataclass(frozen=True, slots=True)
+class VerdictDifference:
+    """Cycles whose verdict under the main file is ``main`` and under the compare file ``compare``."""
+
+    main: str  # a StabilityClass name
+    compare: str
+    cycles: int
+    time_s: float  # cycles / monitor.rate_hz
+
+
+@dataclass(frozen=True, slots=True)
+class ReplayComparison:
+    """One bag replayed under two params files (``compare_replays``): the compare file's summary beside the
+    main one's, and where the two verdicts differ, cycle by cycle. ``time_s``, ``distance_m``, ``worst_margin``,
+    ``warning_episodes`` and ``warnings_raised`` are ``summarize`` of the compare file's replay, key for key."""
+
+    config: str  # the compare params file, as given
+    main_config: str  # the main params file, as given (the reference truck's file when none was)
+    truck: str  # the compare file's truck id
+    time_s: dict[str, float]  # per verdict
+    distance_m: dict[str, float]  # per verdict
+    worst_margin: dict[str, Any] | None
+    warning_episodes: list[dict[str, Any]]
+    warnings_raised: int  # the compare file's warning episodes
+    cycles: int  # of each replay (the same cycles)
+    cycles_differing: int  # cycles whose verdicts differ
+    verdict_differences: tuple[VerdictDifference, ...]  # by (main, compare) verdict pair, most cycles first
+    warning_cycles_main_only: int  # cycles with the (debounced) warning raised under the main file only
+    warning_cycles_compare_only: int  # ... under the compare file only
+
+    def as_json(self) -> dict[str, Any]:
+        """summary.json's ``compare`` section."""
+        return {"config": self.config, "main_config": self.main_config, "truck": self.truck, "time_s": self.time_s,
+                "distance_m": self.distance_m, "worst_margin": self.worst_margin,
+                "warning_episodes": self.warning_episodes, "warnings_raised": self.warnings_raised,
+                "cycles": self.cycles, "cycles_differing": self.cycles_differing,
+                "verdict_differences": [{"main": d.main, "compare": d.compare, "cycles": d.cycles, "time_s": d.time_s}
+                                        for d in self.verdict_differences],
+                "warning_cycles_main_only": self.warning_cycles_main_only,
+                "warning_cycles_compare_only": self.warning_cycles_compare_only}
+
+
+def compare_replays(main: ReplayResult, compare: ReplayResult, *, main_config: str | Path,
+                    compare_config: str | Path) -> ReplayComparison:
+    """The same bag's replays under two params files, side by side (``hop-monitor replay --compare-config``).
+
+    Both must be ``replay`` of the same bag with the same cycles (the same monitor.rate_hz and inputs),
+    else ConfigError naming ``compare_config``. The compare replay may run with observe.enabled false: the
+    IMU's observed modes do not depend on the truck file, and only its margins and verdicts are used here."""
+    t_main = np.array([r.time_s for r in main.results])
+    t_cmp = np.array([r.time_s for r in compare.results])
+    if t_main.shape != t_cmp.shape or not np.array_equal(t_main, t_cmp):
+        raise ConfigError(f"{compare_config}: its replay's cycles are not the main file's ({len(t_cmp)} cycles at "
+                          f"{compare.info['rate_hz']:g} Hz vs {len(t_main)} at {main.info['rate_hz']:g} Hz): "
+                          "a side-by-side needs the same monitor.rate_hz and inputs")
+    s = summarize(compare)
+    dt = 1.0 / main.info["rate_hz"]
+    pairs: dict[tuple[str, str], int] = {}
+    main_only = compare_only = 0
+    for a, b in zip(main.results, compare.results):
+        if a.verdict is not b.verdict:
+            key = (a.verdict.name, b.verdict.name)
+            pairs[key] = pairs.get(key, 0) + 1
+        warn_a, warn_b = _warning_raised(a), _warning_raised(b)
+        main_only += warn_a and not warn_b
+        compare_only += warn_b and not warn_a
+    diffs = tuple(VerdictDifference(a, b, n, round(n * dt, 3))
+                  for (a, b), n in sorted(pairs.items(), key=lambda kv: (-kv[1], kv[0])))
+    return ReplayComparison(str(compare_config), str(main_config), compare.truck.id, s["time_s"], s["distance_m"],
+                            s["worst_margin"], s["warning_episodes"], s["warnings_raised"], len(t_main),
+                            sum(pairs.values()), diffs, int(main_only), int(compare_only))
+
+
+def _warning_raised(r: CycleResult) -> bool:
+    """The raised (debounced) warning in a cycle, as ``summarize`` counts its episodes."""
+    return r.alarm and r.verdict in (StabilityClass.POTENTIALLY_UNSTABLE, StabilityClass.UNSTABLE)

@@ -12,6 +12,7 @@ random stream of its own, so the telemetry of a seed is the same with or without
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -42,6 +43,17 @@ _HAUL = [
     (196, 8.0, -4.0, 0.0), (206, 15.0, -10.0, 0.0), (260, 15.0, -10.0, 0.0),  # empty descent
     (270, 6.0, 0.0, 0.0), (280, 2.0, 0.0, 0.0),
 ]
+# a haul cycle as long as a real one (23 min), with plateaus of 3-4 min: what calibration needs (issue 15,
+# docs/model.md §12): the modes of the loaded and of the empty truck, each at several speeds and grades
+_LONG_HAUL = [
+    (0, 0.0, 0.0, 0.0), (5, 0.0, 0.0, 57.0), (15, 0.0, 0.0, 114.0), (25, 0.0, 0.0, 170.0),  # loading
+    (35, 0.0, 0.0, 227.0), (45, 0.0, 0.0, 227.0), (60, 8.0, 0.0, 227.0),
+    (240, 8.0, 0.0, 227.0), (255, 4.0, 8.0, 227.0), (495, 4.0, 8.0, 227.0),  # level haul, 8 % ramp at 14 km/h
+    (505, 7.0, 0.0, 227.0), (685, 7.0, 0.0, 227.0), (700, 0.0, 0.0, 227.0),  # level to the dump
+    (710, 0.0, 0.0, 0.0), (725, 9.0, 0.0, 0.0), (905, 9.0, 0.0, 0.0),  # dump, empty level
+    (915, 10.0, -8.0, 0.0), (1155, 10.0, -8.0, 0.0), (1165, 12.0, 0.0, 0.0),  # empty down the ramp
+    (1345, 12.0, 0.0, 0.0), (1380, 0.0, 0.0, 0.0),
+]
 _STEEP_DESCENT = [(0, 4.0, 0.0, 227.0), (15, 8.0, -8.0, 227.0), (25, 12.0, -14.0, 227.0),
                   (90, 15.0, -14.0, 227.0), (100, 8.0, -4.0, 227.0), (110, 5.0, 0.0, 227.0)]
 _LOADED_FAST = [(0, 4.0, 0.0, 227.0), (15, 10.0, -6.0, 227.0), (35, 15.6, -16.0, 227.0),
@@ -62,6 +74,8 @@ class _Spec:
 SCENARIOS: dict[str, _Spec] = {
     "haul_cycle": _Spec(_HAUL, "full haul cycle: queue, load (4 passes to 227 t), loaded 10 % climb, "
                         "dump, empty descent at 54 km/h"),
+    "long_haul": _Spec(_LONG_HAUL, "a 23-minute haul cycle with 3-4 min plateaus: load to 227 t, level haul at 29 km/h, "
+                       "8 % ramp at 14 km/h, dump, empty return down the ramp at 36 km/h (calibration's data)"),
     "steep_loaded_descent": _Spec(_STEEP_DESCENT, "loaded truck descending 14 % at up to 54 km/h "
                                   "(enters the warning band)"),
     "unstable": _Spec(_LOADED_FAST, "loaded truck on worn, lightly damped tyres (5 kN s/m, front stiffer "
@@ -164,10 +178,12 @@ def scenario_truck(name: str) -> "TruckDescription":
 
 
 def scenario_imu(name: str, *, seed: int = 0, duration_s: float | None = None, loops: int = 1,
-                 rate_hz: float | None = None) -> "DriveImu":
+                 rate_hz: float | None = None, truck_config: "str | Path | None" = None) -> "DriveImu":
     """The frame IMU of scenario ``name``'s truck along its truth (``generate``'s span: ``duration_s`` or
     ``loops`` periods) at ``rate_hz`` (default ``sim.IMU_RATE_HZ``, 100 Hz), on an ISO 8608 road of the
-    scenario's class; seeded by ``seed`` through a stream of its own (``IMU_STREAM``)."""
+    scenario's class; seeded by ``seed`` through a stream of its own (``IMU_STREAM``). ``truck_config``: the
+    truck that drives is that params file's (the scenario's overrides do not apply): the "true" truck of a
+    calibration study, whose modes the IMU shows whatever truck the monitor is told about."""
     from ..model.operating_point import grade_percent_to_rad
     from ..model.stability import ModelOptions
     from ..model.truck import load_truck
@@ -176,7 +192,7 @@ def scenario_imu(name: str, *, seed: int = 0, duration_s: float | None = None, l
         raise KeyError(f"unknown scenario '{name}' (known: {', '.join(SCENARIOS)})")
     spec = SCENARIOS[name]
     rate = IMU_RATE_HZ if rate_hz is None else float(rate_hz)
-    truck, params = load_truck(None, dict(spec.overrides))
+    truck, params = load_truck(truck_config) if truck_config is not None else load_truck(None, dict(spec.overrides))
     period = float(spec.keyframes[-1][0])
     total = duration_s if duration_s is not None else period * loops
     t = np.arange(int(np.floor(total * rate + 1e-9)) + 1) / rate

@@ -21,10 +21,10 @@ BAG_EPOCH_NS = 1_767_225_600 * 10**9  # synthetic bags start at 2026-01-01T00:00
 
 
 def imu_messages(scenario: str, t0_ns: int, *, seed: int = 0, duration_s: float | None = None,
-                 loops: int = 1) -> tuple[np.ndarray, list[bytes]]:
+                 loops: int = 1, truck_config: str | Path | None = None) -> tuple[np.ndarray, list[bytes]]:
     """The scenario's IMU (``scenarios.scenario_imu``) as (stamps ns, sensor_msgs/Imu CDR bytes), stamped
     ``t0_ns`` + the sample time, in frame ``messages.IMU_FRAME_ID``, the covariances the noise variances."""
-    d = scenario_imu(scenario, seed=seed, duration_s=duration_s, loops=loops)
+    d = scenario_imu(scenario, seed=seed, duration_s=duration_s, loops=loops, truck_config=truck_config)
     stamps = t0_ns + np.round(d.imu.t_s * 1e9).astype(np.int64)
     cov = ImuCovariances.diagonal(d.orientation_variance_rad2, d.gyro_variance_rad2_s2, d.accel_variance_mps2_sq)
     return stamps, imu_series(stamps, d.imu.orientation_xyzw, d.imu.gyro_rad_s, d.imu.accel_mps2, cov, IMU_FRAME_ID)
@@ -32,21 +32,24 @@ def imu_messages(scenario: str, t0_ns: int, *, seed: int = 0, duration_s: float 
 
 def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str = "mcap", rate_hz: float = 10.0,
                 duration_s: float | None = None, loops: int = 1, overwrite: bool = False,
-                compress: bool = False, imu: bool = True) -> dict[str, Any]:
+                compress: bool = False, imu: bool = True, truck_config: str | Path | None = None) -> dict[str, Any]:
     """Write scenario telemetry at ``rate_hz``: every input of ``monitor.INPUTS`` on its topic, in its default
     message form (std_msgs/Float64) and the units of the default parameters (/speed m/s, /grade %, /payload t);
     with ``imu``, also the scenario truck's frame IMU on ``monitor.IMU_INPUT``'s topic (/imu, sensor_msgs/Imu,
-    100 Hz: ``imu_messages``). The telemetry does not depend on ``imu`` (the IMU has its own random stream)."""
+    100 Hz: ``imu_messages``), of ``truck_config``'s truck when given (a "true" truck for calibration). The telemetry
+    does not depend on ``imu`` (the IMU has its own random stream)."""
     path = Path(path)
     tel = generate(scenario, rate_hz=rate_hz, seed=seed, duration_s=duration_s, loops=loops)
-    imu_stamps, imu_raw = (imu_messages(scenario, BAG_EPOCH_NS, seed=seed, duration_s=duration_s, loops=loops)
+    imu_stamps, imu_raw = (imu_messages(scenario, BAG_EPOCH_NS, seed=seed, duration_s=duration_s, loops=loops,
+                                        truck_config=truck_config)
                            if imu else (np.zeros(0, dtype=np.int64), []))
     prepare_output(path, overwrite)  # after the input checks: a bad argument deletes nothing
     started = False
     try:
         with open_writer(path, storage, compress) as w:
             started = True
-            w.set_custom_data(WRITTEN_BY, f"hop-monitor synth {scenario}")
+            w.set_custom_data(WRITTEN_BY, f"hop-monitor synth {scenario}"
+                              + (f" --truck {truck_config}" if imu and truck_config is not None else ""))
             streams = [(w.add_connection(input_topic(ch), ch.forms[0].msgtype, typestore=TYPESTORE,
                                          offered_qos_profiles=[rosbags_qos(ch.qos)]),
                         builder(ch.forms[0].msgtype), tel.meas[ch.name], tel.sent[ch.name]) for ch in INPUTS]
@@ -71,4 +74,5 @@ def write_synth(path: str | Path, scenario: str, *, seed: int = 0, storage: str 
         raise
     return {"scenario": scenario, "description": SCENARIOS[scenario].description, "seed": seed,
             "storage": storage, "rate_hz": rate_hz, "duration_s": tel.duration_s,
-            "truck_overrides": tel.overrides}
+            "truck_overrides": tel.overrides if truck_config is None else {},
+            "imu_truck": str(truck_config) if imu and truck_config is not None else None}

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-__all__ = ["sweep_histograms", "root_locus", "replay_report"]
+__all__ = ["sweep_histograms", "root_locus", "replay_report", "ObservedSeries", "ComparedMargin"]
 
 _LABELS = {"grade_percent": "grade (%)", "grade_deg": "grade (deg)", "speed_kmh": "speed (km/h)",
            "speed_mph": "speed (mph)", "rolling_resistance": "rolling resistance",
@@ -222,6 +222,16 @@ class ObservedSeries:
 _MODE_COLOURS = {"bounce": "tab:blue", "pitch": "tab:red"}
 
 
+@dataclass(frozen=True, slots=True)
+class ComparedMargin:
+    """The same replay's margin under a second params file, for the report's margin panel: ``main_label`` and
+    ``label`` name the main and the compare file in the legend; ``margin`` per cycle, on the report's t_s."""
+
+    main_label: str
+    label: str
+    margin: np.ndarray
+
+
 def _observed_panels(axs, o: ObservedSeries) -> None:
     """zeta and frequency, observed (points with 1-sigma bars) beside predicted (lines), per mode."""
     for ax, obs, std, pred, label in ((axs[0], o.zeta, o.zeta_std, o.predicted_zeta, "ζ"),
@@ -242,8 +252,10 @@ def _observed_panels(axs, o: ObservedSeries) -> None:
 
 def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: np.ndarray, zeta_sm: float,
                   title: str, path: str | Path, hysteresis: float | None = None,
-                  observed: ObservedSeries | None = None) -> Figure:
-    """Margin and robust margin over speed, grade and payload; warning and unstable spans shaded.
+                  observed: ObservedSeries | None = None, compare: ComparedMargin | None = None) -> Figure:
+    """Margin and robust margin over speed, grade and payload; warning and unstable spans shaded (the main
+    file's verdicts). With ``compare`` the second file's margin is drawn on the same axes, and the legend
+    (two rows) names each line's file.
 
     The three decision lines are labelled at the right edge of the margin panel: 0 (the warning
     band starts), +``hysteresis`` (a warning clears above it; default: the monitor's
@@ -274,8 +286,12 @@ def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: n
                 ax.axvspan(t_s[a], t_s[min(b, len(t_s) - 1)], color=colour, alpha=alpha, lw=0,
                            label=label if (k == 0 and ax is axs[0]) else None)
     ax = axs[0]
-    ax.plot(t_s, series["margin"], color="k", lw=1.3, label="margin ζ_min − ζ_SM")
-    ax.plot(t_s, series["robust_margin"], color="tab:purple", lw=1.0, alpha=0.85, label="robust margin")
+    named = (lambda text: f"{text}: {compare.main_label}") if compare is not None else (lambda text: text)
+    ax.plot(t_s, series["margin"], color="k", lw=1.3, label=named("margin ζ_min − ζ_SM"))
+    ax.plot(t_s, series["robust_margin"], color="tab:purple", lw=1.0, alpha=0.85, label=named("robust margin"))
+    if compare is not None:
+        ax.plot(t_s, compare.margin, color="tab:blue", lw=1.3, label=f"margin ζ_min − ζ_SM: {compare.label}",
+                gid="compare_margin")
     lines = ((0.0, "tab:orange", "--", "0: warning below", "top"),
              (hysteresis, "tab:green", ":", f"+{hysteresis:g}: warning clears", "bottom"),
              (-zeta_sm, "tab:red", "--", f"−{zeta_sm:g} (−ζ_SM): unstable below", "center"))
@@ -289,8 +305,11 @@ def replay_report(t_s: np.ndarray, series: Mapping[str, np.ndarray], verdicts: n
     ax.set_ylabel("margin")
     ax.grid(axis="y", alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
-    ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=len(labels), fontsize=11,
-              frameon=False, borderaxespad=0.0, handlelength=2.5)
+    ncol = len(labels) if compare is None else -(-len(labels) // 2)  # two rows: the file names are long
+    shading = {} if compare is None else {"title": f"shaded: the verdicts under {compare.main_label}",
+                                          "title_fontsize": 11, "alignment": "left"}
+    ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncol=ncol, fontsize=11,
+              frameon=False, borderaxespad=0.0, handlelength=2.5, **shading)
     for ax, key, label in ((axs[1], "speed_kmh", "speed (km/h)"), (axs[2], "grade_percent", "grade (%)"),
                            (axs[3], "payload_t", "payload (t)")):
         ax.plot(t_s, series[key], color="tab:blue", lw=1)
