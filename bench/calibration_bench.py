@@ -7,6 +7,10 @@
 2. **Recovery**: one haul cycle (``long_haul``, 23 min) per seed, calibrated from the reference truck: each
    parameter's calibrated value vs the true one, how often the data pin it, and whether the truth is inside the
    95 % interval.
+0. **How the identifier reads the damping ratio**: the bounce mode of the true truck, loaded (29 km/h level) and
+   empty (36 km/h, -8 %), its tyre damping scaled 0.5 / 1 / 1.5 / 2, driven steadily down one long ISO 8608 class C
+   road and cut into 60 s windows through the node's ``ImuTracker``: model zeta vs the mean identified one, its
+   scatter and how often it was found -- the evidence for ``fit.ZETA_READ_LIMIT`` and ``ZETA_SYSTEMATIC``.
 3. **Warnings before/after** over the shipped scenarios: every shipped synthetic bag replayed with the reference
    truck, the calibrated truck (seed 0) and the true truck; cycles in WARN/ERROR under each, split into those
    the true truck raises too ("true") and those it does not ("false").
@@ -46,6 +50,40 @@ def _warned(path: Path, config: Path) -> np.ndarray:
     return np.array([r.verdict in warn for r in res.results], dtype=bool)
 
 
+def identifier_reading(truck, options, windows: int = 10) -> None:
+    from dataclasses import replace as dc_replace
+
+    from hop_monitor.calibration import ModeObservation, ObservationSet, WindowOperatingPoints, predict
+    from hop_monitor.model.operating_point import grade_percent_to_rad
+    from hop_monitor.monitor import ImuTracker, ObservedState, ObserveSettings
+    from hop_monitor.sim import DriveSettings, DriveTruth, drive_imu
+    print(f"\n0. the identifier's reading of the bounce mode's zeta: 60 s windows x {windows} of a steady drive, class C")
+    print(f"   {'operating point':26s} {'damping x':>9s} {'model zeta':>10s} {'identified':>10s} {'scatter':>8s} {'found':>7s}")
+    for payload_t, speed, grade in ((227.0, 8.0, 0.0), (0.0, 10.0, -8.0)):
+        for scale in (0.5, 1.0, 1.5, 2.0):
+            t = dc_replace(truck, tyre_damping_front_n_s_per_m=truck.tyre_damping_front_n_s_per_m * scale,
+                           tyre_damping_rear_n_s_per_m=truck.tyre_damping_rear_n_s_per_m * scale)
+            beta = float(grade_percent_to_rad(grade))
+            pts = WindowOperatingPoints(np.array([speed]), np.array([beta]), np.array([payload_t * 1e3]), np.zeros(1))
+            probe = ModeObservation("", 0, 0, "bounce", 2.0 if payload_t == 0 else 1.25, 1, 0, 1, pts)
+            _, z_model = predict(t, options, ObservationSet((probe,), (), 60.0))
+            total = 10.0 + 60.0 * windows
+            d = drive_imu(t, DriveTruth(np.array([0.0, total]), np.full(2, speed), np.full(2, beta),
+                                        np.full(2, payload_t * 1e3)), DriveSettings(segment_s=5.0, lift_off=False),
+                          seed=int(scale * 100), options=options)
+            tracker = ImuTracker(ObserveSettings(window_s=60.0, update_period_s=60.0, wheelbase_m=t.wheelbase_m))
+            got = []
+            for w in range(windows):
+                sl = (d.imu.t_s > 10.0 + 60.0 * w) & (d.imu.t_s <= 10.0 + 60.0 * (w + 1))
+                tracker.feed_many(d.imu.t_s[sl], d.imu.accel_mps2[sl], d.imu.gyro_rad_s[sl])
+                u = tracker.update(float(d.imu.t_s[sl][-1]))
+                if u.state is ObservedState.OK and np.isfinite(u.mode("bounce").zeta):
+                    got.append(u.mode("bounce").zeta)
+            where = f"{payload_t:.0f} t, {speed * 3.6:.0f} km/h, {grade:+.0f} %"
+            print(f"   {where:26s} {scale:9.1f} {z_model[0]:10.3f} {np.mean(got) if got else float('nan'):10.3f} "
+                  f"{np.std(got, ddof=1) if len(got) > 1 else float('nan'):8.3f} {len(got):3d}/{windows}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5)
@@ -54,7 +92,9 @@ def main() -> int:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     _, ref_params = load_truck(REF)
-    _, true_params = load_truck(TRUE)
+    true_truck, true_params = load_truck(TRUE)
+    from hop_monitor.model.stability import ModelOptions
+    identifier_reading(true_truck, ModelOptions.from_params(true_params, power_limit_infeasible=False))
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         # 1. time

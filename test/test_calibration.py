@@ -126,7 +126,8 @@ def test_calibrated_file_is_a_params_file_with_its_provenance(ref_params, tmp_pa
     out = write_truck_file(tmp_path / "cal.yaml", res, str(REF_FILE))
     truck, params = load_truck(out)
     for p in res.parameters:
-        assert math.isclose(params[p.parameter.name], p.value, rel_tol=1e-5)
+        assert math.isclose(params[p.parameter.name], p.written, rel_tol=1e-5)
+        assert p.written == (p.value if p.pinned else p.start)  # only what the data pin changes
     for name in ("truck.mass_full_kg", "monitor.zeta_sm", "input.grade_unit"):
         assert params[name] == ref_params[name]
     text = out.read_text()
@@ -186,6 +187,9 @@ def test_calibrate_command_on_one_haul_cycle_of_the_true_truck(true_haul, true_p
             assert p["note"]
             assert f"no: {p['note'][:20]}" in r.stdout
     assert doc["chi2_after"] < doc["chi2_before"] / 3
+    for p in doc["parameters"]:
+        assert p["written"] == (p["value"] if p["pinned"] else p["start"])
+    assert doc["chi2_written"] < doc["chi2_before"]
     load_truck(out)
 
 

@@ -184,3 +184,32 @@ def test_an_imu_too_slow_to_watch_is_a_warning():
         slow.feed(k / 50, [0, 0, 9.8 + 0.01 * math.sin(k)], [0, 0.001 * math.cos(k), 0])
     o = slow.update(30.0)
     assert o.state is ObservedState.SLOW and o.level_name == "WARN" and o.message().startswith("IMU rate too low")
+
+
+def test_a_truck_moving_off_starts_the_window_afresh(stable):
+    """The road's excitation starting from rest grows like a hop: the window holds nothing from before the truck
+    last moved off (the monitor's standstill band), so the first estimate comes a full min_window_s later."""
+    from hop_monitor.model.stability import DiagnosticLevel, StabilityClass
+    from hop_monitor.monitor import CycleResult
+
+    _, imu = stable
+
+    def cycle(t, v):
+        return CycleResult(t, StabilityClass.INFEASIBLE, StabilityClass.INFEASIBLE, *([math.nan] * 6),
+                           DiagnosticLevel.OK, speed_mps=v)
+
+    def tracker_with(speeds):
+        tr = ImuTracker(ObserveSettings())
+        n = int(40 * RATE_HZ)
+        tr.feed_many(imu.t_s[:n], imu.accel_mps2[:n], imu.gyro_rad_s[:n])
+        for t, v in speeds:
+            tr.feed_cycle(cycle(t, v))
+        return tr, float(imu.t_s[n - 1])
+
+    moving, now = tracker_with([(t, 5.0) for t in np.arange(0.0, 40.0, 0.5)])
+    assert moving.update(now).state is ObservedState.OK
+    moved_off, now = tracker_with([(t, 0.0 if t < 30.0 else 5.0) for t in np.arange(0.0, 40.0, 0.5)])
+    first = moved_off.update(now)
+    assert first.state is ObservedState.FILLING and first.window_s < 10.5
+    creeping, now = tracker_with([(t, 0.8 if t < 30.0 else 5.0) for t in np.arange(0.0, 40.0, 0.5)])
+    assert creeping.update(now).state is ObservedState.OK  # inside the band: neither standing nor moved off

@@ -66,14 +66,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def format_table(result) -> list[str]:
-    rows = [("parameter", "starting", "calibrated", "95 % interval", "pinned by the data")]
+    rows = [("parameter", "starting", "best fit", "95 % interval", "written", "pinned by the data")]
     for p in result.parameters:
         q = p.parameter
         unit = f" ({q.unit})" if q.unit else ""
         rows.append((f"{q.symbol}{unit}", f"{q.shown(p.start):.4g}", f"{q.shown(p.value):.4g}",
-                     f"[{q.shown(p.low95):.3g}, {q.shown(p.high95):.3g}]", "yes" if p.pinned else f"no: {p.note}"))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    return ["  ".join(c.ljust(w) for c, w in zip(r[:4], widths)) + "  " + r[4] for r in rows]
+                     f"[{q.shown(p.low95):.3g}, {q.shown(p.high95):.3g}]", f"{q.shown(p.written):.4g}",
+                     "yes" if p.pinned else f"no: {p.note}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    return ["  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5] for r in rows]
 
 
 def _as_json(result, out: str) -> dict:
@@ -83,8 +84,12 @@ def _as_json(result, out: str) -> dict:
                             "used": r.used} for r in d.recordings],
             "left_out": dict(d.skipped), "chi2_before": result.chi2_before, "chi2_after": result.chi2_after,
             "residuals": result.n_residuals, "converged": result.converged,
+            "zeta_min": {"start": result.zeta_min_start, "best_fit": result.zeta_min_best,
+                         "written": result.zeta_min_written},
+            "chi2_written": result.chi2_written,
             "parameters": [{"name": p.parameter.name, "start": p.start, "value": p.value, "low95": p.low95,
-                            "high95": p.high95, "pinned": p.pinned, "note": p.note} for p in result.parameters],
+                            "high95": p.high95, "written": p.written, "pinned": p.pinned, "note": p.note}
+                           for p in result.parameters],
             "fits": [{"start_s": f.observation.start_s, "end_s": f.observation.end_s, "label": f.observation.label,
                       "frequency_hz": f.observation.frequency_hz, "frequency_std_hz": f.observation.frequency_std_hz,
                       "zeta": f.observation.zeta, "zeta_std": f.observation.zeta_std,
@@ -136,7 +141,11 @@ def run(args: argparse.Namespace) -> int:
           + "".join(f"; left out: {k} x{v}" for k, v in sorted(d.skipped.items())))
     for line in format_table(result):
         print(line)
-    print(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals"
+    print(f"written: what the data pin at its best fit, the rest as it started; zeta_min over the windows "
+          f"(chi^2): starting {result.zeta_min_start:.4f} ({result.chi2_before:.1f}), best fit "
+          f"{result.zeta_min_best:.4f} ({result.chi2_after:.1f}), written {result.zeta_min_written:.4f} "
+          f"({result.chi2_written:.1f})")
+    print(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals ({result.zeta_fitted} damping ratios readable)"
           + ("" if result.converged else f" (did not converge: {result.message})"))
     write_truck_file(out, result, str(start_file), overwrite=args.overwrite)
     if args.json is not None:

@@ -1,24 +1,35 @@
 """The fit (docs/model.md §12): the truck parameters whose model modes best match the observed ones.
 
 Unknowns are the logarithms x_i = ln(p_i / p_i,start) of the ``parameters.fit_parameters``. Residuals, each
-divided by its 1-sigma (``scipy.optimize.least_squares``, trust region, bounded to a factor of 10 either way):
+divided by its 1-sigma (``scipy.optimize.least_squares``, trust region, soft-L1 loss, bounded to a factor of 10):
 
-- per observation, (f_obs - f_pred) / sigma_f and (zeta_obs - zeta_pred) / sigma_zeta, the prediction being the
-  model's mode of the observed label (nearest in frequency; of any label if the model has none of that label),
-  averaged over the window's operating points;
+- per observation, (f_obs - f_pred) / sigma_f and, where the identifier reads it one to one
+  (``ZETA_READ_LIMIT``), (zeta_obs - zeta_pred) / sigma_zeta; the prediction is the model's mode of the observed
+  label (nearest in frequency; of any label if the model has none of that label), averaged over the window's
+  operating points (``predict``);
 - per parameter, a weak prior x_i / ln(PRIOR_FACTOR): the starting value is believed to within a factor of
   ``PRIOR_FACTOR`` (1 sigma). It keeps the problem well posed where the data say nothing and moves nothing the
   data do pin.
 
-Uncertainty: the covariance P = (J^T J)^-1 at the solution (J of all residuals), scaled by the reduced chi^2 when it
-exceeds 1 (the residuals scatter more than their sigmas say), the interval exp(x +- 1.96 sqrt(P_ii)); widened on
-either side to the 2.5/97.5 % points of ``BOOTSTRAP_RESAMPLES`` refits on the windows resampled with replacement
-(the model is not linear in the parameters over such intervals). A parameter is **pinned** by the data when that 95 % interval lies within +-``PINNED_HALF_WIDTH``
-(30 %) of its value; otherwise the report says why not: no
-window of the truck state it belongs to (I_yy,full needs loaded windows), or only a combination with another
-parameter is pinned (their correlation), or the data barely see it.
-"""
+**Uncertainty**: the covariance P = (J^T J)^-1 at the solution (J of all residuals), scaled by the reduced chi^2
+when it exceeds 1, the interval exp(x +- 1.96 sqrt(P_ii)); widened on either side to the 2.5/97.5 % points of
+``BOOTSTRAP_RESAMPLES`` refits on the windows resampled with replacement (the model is not linear in the
+parameters over such intervals). A parameter is **pinned** when that 95 % interval lies within
++-``PINNED_HALF_WIDTH`` (30 %) of its value; otherwise the report says why not: no window of the truck state it
+belongs to (I_yy,full needs loaded windows), only a combination with another parameter is pinned (their
+correlation), or the data barely see it. (Holding the unpinned ones at their starting values and refitting the
+rest was tried and rejected: a held parameter that correlates with a pinned one biases it.)
 
+**Written values**: the file changes only what the data pin: a pinned parameter at its best fit, every other at
+its starting value -- a value the data cannot fix is not written as if they had (the best fit moves an unpinned
+stiffness or inertia wherever the prior lets it, ×0.3 or ×2.3 on one haul cycle, and with it the margin: the
+model's least damping ratio zeta_min over the windows rose from 0.057 to 0.093 that way). The report gives zeta_min
+over the windows and chi^2 for the starting, best-fit and written trucks (``least_damping``), so how much of the
+fit the written truck keeps is visible. (Also tried and rejected: holding the unpinned at their starting values
+and refitting the rest -- a held parameter that correlates with a pinned one biases it, 14-19 % on noise-free
+empty-truck data; and the pessimistic truck of the whole covariance -- the best fit moved 1.645 sigma toward a
+lower zeta_min -- an implausible truck, k_tf halved and I_yy,empty doubled, that warns wherever it is empty.)
+"""
 from __future__ import annotations
 
 import math
@@ -30,13 +41,13 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from ..errors import ConfigError
-from ..model.stability import ModelOptions, prepare
+from ..model.stability import ModelOptions, finish, prepare
 from ..model.truck import TruckDescription
 from ..observe import PITCH
 from .observations import LOADED_FRACTION, ModeObservation, ObservationSet, WindowOperatingPoints
 from .parameters import IYY_EMPTY, IYY_FULL, FitParameter, fit_parameters
 
-__all__ = ["FittedParameter", "ObservationFit", "CalibrationResult", "predict", "calibrate", "gate", "truck_with", "GATE_FRACTION",
+__all__ = ["FittedParameter", "ObservationFit", "CalibrationResult", "predict", "calibrate", "gate", "truck_with", "least_damping", "GATE_FRACTION",
            "PRIOR_FACTOR", "PINNED_HALF_WIDTH", "ZETA_READ_LIMIT", "BOOTSTRAP_RESAMPLES", "BOUND_FACTOR", "Z95"]
 
 PRIOR_FACTOR = 2.0  # the starting value is believed to within this factor (1 sigma, log-normal)
@@ -46,14 +57,15 @@ Z95 = 1.959964  # two-sided 95 % of a normal distribution
 LOSS, LOSS_SCALE = "soft_l1", 2.0  # robust: a residual beyond ~2 sigma counts less and less (a mislabelled or
 # spurious mode of one window must not drag the truck to fit it)
 MAX_EVALUATIONS = 200
+
 BOOTSTRAP_RESAMPLES = 30  # refits on the windows resampled with replacement (0: the covariance alone)
 BOOTSTRAP_SEED = 0
 BOOTSTRAP_EVALUATIONS = 60
 # an observed damping ratio is fitted only where the identifier reads it one to one: on 60 s windows of a drive,
-# SSI-COV reads a bounce mode up to zeta ~0.07 without bias but compresses a more damped one (the empty reference
-# truck's 0.107 reads ~0.075, 0.145 ~0.099; PyOMA2 alike; bench/calibration_bench.py measures it); both the
-# observed value and the starting truck's must be below this
-ZETA_READ_LIMIT = 0.07
+# SSI-COV reads the bounce mode at zeta 0.024 / 0.046 as 0.022 / 0.043, but compresses a more damped one (0.068 reads
+# 0.055, the empty true truck's 0.107 reads 0.076; PyOMA2 alike; bench/calibration_bench.py section 0); both the
+# observed value and the starting truck's prediction must be at most this
+ZETA_READ_LIMIT = 0.06
 GATE_FRACTION = 0.35  # an observed mode further than this (relative) from every model mode of the starting truck at
 # its window is not one of the model's modes (a road-input peak, a mislabelled pole): left out, and counted
 
@@ -68,6 +80,7 @@ class FittedParameter:
     posterior_ratio: float  # posterior sigma / prior sigma (0: pinned exactly, 1: the data say nothing)
     pinned: bool
     note: str  # why it is not pinned ("" when pinned)
+    written: float = math.nan  # SI, the file's value (module docstring, "Written values")
 
     @property
     def change_fraction(self) -> float:
@@ -89,15 +102,20 @@ class ObservationFit:
 class CalibrationResult:
     parameters: tuple[FittedParameter, ...]
     fits: tuple[ObservationFit, ...]
-    truck: TruckDescription  # the calibrated truck
-    params: Mapping[str, Any]  # every validated parameter, the fitted ones calibrated
+    truck: TruckDescription  # the calibrated truck as written
+    params: Mapping[str, Any]  # every validated parameter, the fitted ones as written
     data: ObservationSet  # what was fitted (after the gate)
     chi2_before: float  # sum of squared weighted data residuals (no prior terms)
     chi2_after: float
-    n_residuals: int  # data residuals (2 per observation)
+    n_residuals: int  # data residuals: a frequency per observation, and its damping ratio where readable
     converged: bool
     message: str
     zeta_fitted: int = 0  # observations whose damping ratio was fitted (the others: frequency only)
+    best_truck: TruckDescription | None = None  # the best fit
+    zeta_min_start: float = math.nan  # the least damping ratio, mean over the windows: the starting truck's,
+    zeta_min_best: float = math.nan  # the best fit's,
+    zeta_min_written: float = math.nan  # and the written truck's
+    chi2_written: float = math.nan  # the data residuals' chi^2 with the written truck
 
     def parameter(self, name: str) -> FittedParameter:
         return next(p for p in self.parameters if p.parameter.name == name)
@@ -158,6 +176,22 @@ def predict(truck: TruckDescription, options: ModelOptions, data: ObservationSet
     return f_out, z_out
 
 
+def least_damping(truck: TruckDescription, options: ModelOptions, data: ObservationSet) -> float:
+    """The model's least damping ratio zeta_min (docs/model.md §4), averaged over every window's operating points:
+    the margin the calibration's uncertainty is carried into ("Written values")."""
+    seen, parts = set(), []
+    for o in data.observations:
+        if id(o.points) not in seen:
+            seen.add(id(o.points))
+            parts.append(o.points)
+    pts = WindowOperatingPoints(*(np.concatenate([getattr(p, f) for p in parts])
+                                  for f in ("speed_mps", "grade_rad", "payload_kg", "accel_mps2")))
+    vp = truck.at_operating_point(pts.payload_kg, pts.grade_rad, pts.accel_mps2)
+    with np.errstate(all="ignore"):
+        zeta = finish(prepare(vp, pts.speed_mps, pts.grade_rad, pts.accel_mps2, options)).zeta_min
+    return float(np.nanmean(zeta))
+
+
 def _not_pinned_note(p: FitParameter, i: int, corr: NDArray, names: list[str], ratio: float,
                      loaded: NDArray) -> str:
     if p.name == IYY_FULL and not loaded.any():
@@ -170,7 +204,7 @@ def _not_pinned_note(p: FitParameter, i: int, corr: NDArray, names: list[str], r
         if c >= 0.7:
             return (f"only a combination with {names[j]} is pinned (correlation {corr[i, j]:+.2f}); "
                     f"the data see it {'weakly' if ratio < 0.9 else 'hardly'} on its own")
-    return "the observed modes barely depend on it" if ratio >= 0.9 else "weakly pinned: more data would fix it"
+    return "the observed modes barely depend on it" if ratio >= 0.9 else "seen weakly: more data would pin it"
 
 
 def gate(params: Mapping[str, Any], data: ObservationSet) -> tuple[ObservationSet, int]:
@@ -261,18 +295,25 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
     half = math.log(1.0 + PINNED_HALF_WIDTH)
     pinned = (high - x < half) & (x - low < half)
     values = start * np.exp(x)
+    # the file's values (module docstring, "Written values"): what the data pin, the rest as it started
+    at = lambda xx: truck_with(params, dict(zip(names, (start * np.exp(xx)).tolist())))  # noqa: E731
+    written = np.where(pinned, values, start)
     fitted = []
     for i, p in enumerate(plist):
         ratio = float(sigma[i] / prior_sigma)
         note = "" if pinned[i] else _not_pinned_note(p, i, corr, symbols, ratio, loaded)
         fitted.append(FittedParameter(p, float(start[i]), float(values[i]), float(start[i] * math.exp(low[i])),
-                                      float(start[i] * math.exp(high[i])), ratio, bool(pinned[i]), note))
-    calibrated = {**params, **dict(zip(names, values.tolist()))}
+                                      float(start[i] * math.exp(high[i])), ratio, bool(pinned[i]), note,
+                                      float(written[i])))
+    calibrated = {**params, **dict(zip(names, written.tolist()))}
     truck = TruckDescription.from_params(calibrated, source="calibration")
-    before, after = predict(TruckDescription.from_params(params), options, data), predict(truck, options, data)
+    best = at(x)
+    before, after = predict(TruckDescription.from_params(params), options, data), predict(best, options, data)
     fits = tuple(ObservationFit(o, float(before[0][i]), float(before[1][i]), float(after[0][i]), float(after[1][i]))
                  for i, o in enumerate(data.observations))
     chi2 = lambda x: float(np.sum(data_residuals(x) ** 2))  # noqa: E731
     return CalibrationResult(tuple(fitted), fits, truck, calibrated, data, chi2(np.zeros(len(names))), chi2(x),
-                             2 * len(data),
-                             bool(sol.success), str(sol.message), int(np.count_nonzero(use_zeta)))
+                             n_used, bool(sol.success), str(sol.message), int(np.count_nonzero(use_zeta)), best,
+                             least_damping(TruckDescription.from_params(params), options, data),
+                             least_damping(best, options, data), least_damping(truck, options, data),
+                             chi2(np.log(written / start)))

@@ -8,9 +8,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-__all__ = ["FitParameter", "fit_parameters", "IYY_EMPTY", "IYY_FULL"]
+__all__ = ["FitParameter", "fit_parameters", "IYY_EMPTY", "IYY_FULL", "DAMPING_NAMES"]
 
 IYY_EMPTY, IYY_FULL = "truck.iyy_empty_kg_m2", "truck.iyy_full_kg_m2"
+DAMPING_NAMES = ("truck.tyre_damping_front_n_s_per_m", "truck.tyre_damping_rear_n_s_per_m")
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,14 +39,18 @@ def provenance_lines(result: CalibrationResult, start_file: str, when: _dt.datet
                      f"{r.used} of {r.windows} windows used")
     for reason, n in sorted(d.skipped.items()):
         lines.append(f"  left out: {reason} x{n}")
-    lines.append(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals"
+    lines.append(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals ({result.zeta_fitted} damping ratios readable)"
                  f"{'' if result.converged else ' (the optimiser did not converge: ' + result.message + ')'}")
-    lines.append("parameter: starting -> calibrated [95 % interval]")
+    lines.append(f"written: what the data pin at its best fit, the rest as it started (docs/model.md §12); "
+                 f"zeta_min over the windows (chi^2): starting {result.zeta_min_start:.4f} ({result.chi2_before:.1f}), "
+                 f"best fit {result.zeta_min_best:.4f} ({result.chi2_after:.1f}), written {result.zeta_min_written:.4f} "
+                 f"({result.chi2_written:.1f})")
+    lines.append("parameter: starting -> best fit [95 % interval] -> written")
     for p in result.parameters:
         q = p.parameter
         tag = "pinned by the data" if p.pinned else f"NOT PINNED: {p.note}"
         lines.append(f"  {q.name}: {q.shown(p.start):.4g} -> {q.shown(p.value):.4g} [{q.shown(p.low95):.4g}, "
-                     f"{q.shown(p.high95):.4g}] {q.unit}; {tag}".replace(" ;", ";"))
+                     f"{q.shown(p.high95):.4g}] -> {q.shown(p.written):.4g} {q.unit}; {tag}".replace(" ;", ";"))
     return lines
 
 
@@ -74,7 +78,7 @@ def write_truck_file(path: str | Path, result: CalibrationResult, start_file: st
     if path.is_dir():
         raise ConfigError(f"--out {path}: is a directory, expected a .yaml file name")
     when = when or _dt.datetime.now(_dt.timezone.utc)
-    fitted = {p.parameter.name for p in result.parameters}
+    fitted = {p.parameter.name for p in result.parameters}  # written at result.params: the pessimistic truck
     flat = {s.name: (_rounded(result.params[s.name]) if s.name in fitted else result.params[s.name])
             for s in ALL_PARAMS}
     body = yaml.safe_dump({SECTION: {"ros__parameters": _nested(flat)}}, sort_keys=False, default_flow_style=None,

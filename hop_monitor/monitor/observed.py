@@ -43,6 +43,7 @@ import scipy.signal
 from ..model.truck import GRAVITY_MPS2
 from ..observe import BOUNCE, PITCH, EnvelopeOptions, ModalIdOptions, envelope_growth, identify_modes
 from .imu_frame import MountRotation, rpy_to_xyzw
+from .settings import STANDSTILL_ENTER_MPS, STANDSTILL_EXIT_MPS
 from .units import format_number
 
 __all__ = ["ObserveSettings", "ObservedState", "ImuCounts", "ObservedModeRow", "ObservedModes", "ImuTracker",
@@ -233,6 +234,8 @@ class ImuTracker:
         self._pred = {label: _Prediction() for label in OBSERVED_LABELS}
         self._disagree_since: dict[str, float | None] = {label: None for label in OBSERVED_LABELS}
         self._last_prediction_s: float | None = None
+        self._standing: bool | None = None  # the truck at its last cycle: standing (None: not known yet)
+        self._moving_since_s = -math.inf  # the window holds no sample from before the truck last moved off
         self._last_hop: tuple[float, str] | None = None  # (time, reason) of the last update that detected a hop
         self.latest: ObservedModes | None = None
 
@@ -302,6 +305,7 @@ class ImuTracker:
             self._disagree_since[label] = None
         self._last_prediction_s = None
         self._last_hop = None
+        self._standing, self._moving_since_s = None, -math.inf
 
     def _reject(self, reason: str) -> str:
         self._rejected[reason] += 1
@@ -310,7 +314,17 @@ class ImuTracker:
     def feed_cycle(self, r: Any) -> None:
         """A margin cycle's result (``CycleResult``): its predicted modes when it has the model's verdict (not
         STALE or INFEASIBLE) and a prediction is due. The node calls it every cycle, the replay at every cycle up
-        to each update: the same predictions are kept."""
+        to each update: the same predictions are kept. A cycle at which the truck moves off (its speed reaches
+        STANDSTILL_EXIT_MPS after being below STANDSTILL_ENTER_MPS, the monitor's standstill band) starts the
+        window afresh there: the road's excitation starting from rest is a growing response, not a hop."""
+        v = r.speed_mps
+        if math.isfinite(v):
+            if self._standing and v >= STANDSTILL_EXIT_MPS:
+                self._moving_since_s = r.time_s
+            if v < STANDSTILL_ENTER_MPS:
+                self._standing = True
+            elif v >= STANDSTILL_EXIT_MPS:
+                self._standing = False
         if r.verdict.name not in ("STALE", "INFEASIBLE") and self.prediction_due(r.time_s):
             self.feed_prediction(r.time_s, predicted_modes(r.modes))
 
@@ -354,7 +368,7 @@ class ImuTracker:
             return self._result(now_s, ObservedState.STALE, f"last IMU sample {now_s - self._t[-1]:.1f} s ago",
                                 pred, t0)
         t = np.fromiter(self._t, dtype=np.float64, count=len(self._t))
-        keep = t > t[-1] - s.window_s
+        keep = (t > t[-1] - s.window_s) & (t > self._moving_since_s)
         t = t[keep]
         span = float(t[-1] - t[0]) if t.size > 1 else 0.0
         if span < s.min_window_s - s.max_gap_s:  # (the window holds a little less than window_s: some slack)
