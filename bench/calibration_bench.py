@@ -116,6 +116,10 @@ def main() -> int:
         print(f"   {'calibrate: collect observed modes (60 s windows)':52s} {t_gather:7.1f} s")
         print(f"   {'calibrate: fit':52s} {t_fit:7.1f} s")
         print(f"   {'calibrate: total (target <= 60 s)':52s} {t_gather + t_fit:7.1f} s  ({len(data)} observations)")
+        print("   what one hour pins: " + ", ".join(
+            f"{p.parameter.symbol} {p.parameter.shown(p.value):.4g} (true {p.parameter.shown(true_params[p.parameter.name]):.4g})"
+            for p in result.parameters if p.pinned) + "; not pinned: "
+            + ", ".join(p.parameter.symbol for p in result.parameters if not p.pinned))
         # 2. recovery from one haul cycle per seed
         print(f"\n2. one haul cycle (long_haul, 23 min) per seed, {args.seeds} seeds: calibrated vs true")
         rows: dict[str, list] = {}
@@ -129,7 +133,7 @@ def main() -> int:
             for p in res.parameters:
                 truth = true_params[p.parameter.name]
                 rows.setdefault(p.parameter.name, []).append((p, truth))
-        print(f"   {'parameter':34s} {'start':>9s} {'true':>9s} {'calibrated (mean)':>18s} {'error':>7s} "
+        print(f"   {'parameter':34s} {'start':>9s} {'true':>9s} {'best fit (mean)':>18s} {'error':>7s} "
               f"{'pinned':>7s} {'pinned err<10%':>15s} {'true in 95 %':>12s}")
         for name, items in rows.items():
             q = items[0][0].parameter

@@ -167,6 +167,15 @@ def format_point_table(r: PointReport) -> str:
         f"lambda {o.traction_slope:.3f}",
         f"  wheel speed      {o.wheel_speed_rad_s:10.3f} rad/s",
         f"  power P_r0       {o.power_w / 1000:10.1f} kW",
+    ]
+    t = r.tyres
+    if t is not None and t.stiffness_model == "load_table":  # (a constant stiffness is the truck file's own)
+        beyond = lambda inside: "" if inside else "  OUTSIDE THE TABLE: its end slope is used"  # noqa: E731
+        lines += [f"  tyres (table)    front {t.load_per_tyre_front_n / 1000:.1f} kN/tyre -> "
+                  f"{t.stiffness_front_n_per_m / 1000:.0f} kN/m{beyond(t.front_load_within_table)}",
+                  f"                   rear  {t.load_per_tyre_rear_n / 1000:.1f} kN/tyre -> "
+                  f"{t.stiffness_rear_n_per_m / 1000:.0f} kN/m{beyond(t.rear_load_within_table)}"]
+    lines += [
         "",
         "Feasibility",
         f"  front wheel lift {yes(f.front_wheel_lift)}   rear wheel lift {yes(f.rear_wheel_lift)}   "
@@ -293,8 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sy = sub.add_parser("synth", help="write a synthetic telemetry bag (MCAP or sqlite3) for a named scenario",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
-                        description="Write /speed (m/s), /grade (%), /payload (t) as std_msgs/Float64 into a rosbag2 "
-                                    "bag (metadata v9, message definitions embedded), reproducibly from --seed.\n\n"
+                        description="Write /speed (m/s), /grade (%), /payload (t) as std_msgs/Float64 and the scenario "
+                                    "truck's frame IMU as /imu (sensor_msgs/Imu, 100 Hz) into a rosbag2 bag (metadata "
+                                    "v9, message definitions embedded), reproducibly from --seed.\n\n"
                                     "Scenarios:\n" + "\n".join(f"  {k:22s} {v}" for k, v in _scenarios().items()),
                         epilog="Examples:\n  hop-monitor synth haul_cycle --out my_haul_cycle --storage sqlite3\n"
                                "  hop-monitor synth long_haul --truck config/true_truck_example.yaml --out true_haul")

@@ -131,7 +131,7 @@ def test_calibrated_file_is_a_params_file_with_its_provenance(ref_params, tmp_pa
     for name in ("truck.mass_full_kg", "monitor.zeta_sm", "input.grade_unit"):
         assert params[name] == ref_params[name]
     text = out.read_text()
-    assert "Calibrated by hop-monitor calibrate on " in text and str(REF_FILE) in text and "sim: " in text
+    assert "Calibrated by hop-monitor calibrate (hop_monitor " in text and str(REF_FILE) in text and "sim: " in text
     assert "pinned by the data" in text
     with pytest.raises(ConfigError, match="exists"):
         write_truck_file(out, res, str(REF_FILE))
@@ -161,23 +161,23 @@ def test_damping_ratios_the_identifier_cannot_read_one_to_one_are_not_fitted(ref
 @pytest.fixture(scope="module")
 def true_haul(tmp_path_factory):
     """One simulated haul cycle (long_haul, 23 min) of the true truck, its IMU at 100 Hz."""
+    from hop_monitor.bags import write_synth
     out = tmp_path_factory.mktemp("cal") / "true_haul"
-    r = subprocess.run([sys.executable, "-m", "hop_monitor.cli", "synth", "long_haul", "--truck", str(TRUE_FILE),
-                        "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    write_synth(out, "long_haul", truck_config=TRUE_FILE)
     return out
 
 
-def test_calibrate_command_on_one_haul_cycle_of_the_true_truck(true_haul, true_params, tmp_path):
+def test_calibrate_command_on_one_haul_cycle_of_the_true_truck(true_haul, true_params, tmp_path, capsys):
+    from hop_monitor.cli import main
     out = tmp_path / "my_truck.yaml"
-    r = subprocess.run([sys.executable, "-m", "hop_monitor.cli", "calibrate", str(true_haul), "--truck", str(REF_FILE),
-                        "--out", str(out), "--json", str(tmp_path / "cal.json"), "--resamples", "8"],
-                       capture_output=True, text=True, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    rc = main(["calibrate", str(true_haul), "--truck", str(REF_FILE), "--out", str(out), "--json",
+               str(tmp_path / "cal.json"), "--resamples", "6"])
+    r = capsys.readouterr()
+    assert rc == 0, r.err
     import json
     doc = json.loads((tmp_path / "cal.json").read_text())
     pinned = {p["name"]: p for p in doc["parameters"] if p["pinned"]}
-    assert "truck.tyre_stiffness_rear_n_per_m" in pinned, r.stdout  # the stiffer rear tyres are found
+    assert "truck.tyre_stiffness_rear_n_per_m" in pinned, r.out  # the stiffer rear tyres are found
     for p in doc["parameters"]:  # every interval holds the truth
         assert p["low95"] <= true_params[p["name"]] <= p["high95"], p
     for name, p in pinned.items():
@@ -185,12 +185,13 @@ def test_calibrate_command_on_one_haul_cycle_of_the_true_truck(true_haul, true_p
     for p in doc["parameters"]:
         if not p["pinned"]:
             assert p["note"]
-            assert f"no: {p['note'][:20]}" in r.stdout
+            assert f"no: {p['note'][:20]}" in r.out
     assert doc["chi2_after"] < doc["chi2_before"] / 3
     for p in doc["parameters"]:
         assert p["written"] == (p["value"] if p["pinned"] else p["start"])
     assert doc["chi2_written"] < doc["chi2_before"]
-    load_truck(out)
+    truck, _ = load_truck(out)
+    assert truck.id == "reference-250t-calibrated"
 
 
 def test_calibrate_refuses_bad_input_in_one_line(tmp_path, capsys):

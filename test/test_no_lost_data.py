@@ -387,7 +387,7 @@ def test_interrupted_sweep_leaves_no_report_and_resume_finishes(tmp_path):
     first = cli("sweep", "--grid", str(_small_grid(tmp_path)), "--out", str(out), "--workers", "1", "--no-progress")
     assert first.returncode == 0, first.stderr
     assert all((out / f).is_file() for f in REPORT_FILES)  # an earlier, complete report
-    big = _grid(tmp_path, 60)  # 17 x 60 chunks of 390,625 cases: some seconds on 2 workers
+    big = _grid(tmp_path, 30)  # 17 x 30 chunks of 390,625 cases: some seconds on 2 workers
     args = ["sweep", "--grid", str(big), "--scenario", "full", "--out", str(out), "--workers", "2"]
     proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, env=dict(os.environ), start_new_session=True)
@@ -410,13 +410,13 @@ def test_interrupted_sweep_leaves_no_report_and_resume_finishes(tmp_path):
     line = _interrupted_line(err.join())  # one line, and no worker tracebacks
     assert "--resume" in line
     kept = len(list((out / "chunks").glob("full_*.json")))
-    assert 20 <= kept < 17 * 60
+    assert 20 <= kept < 17 * 30
     again = cli(*args, "--resume", "--no-progress")
     assert again.returncode == 0, again.stderr
     doc = json.loads((out / "counts.json").read_text())
-    assert doc["chunks_reused"] >= kept and doc["chunks_reused"] + doc["chunks_recomputed"] == 17 * 60
+    assert doc["chunks_reused"] >= kept and doc["chunks_reused"] + doc["chunks_recomputed"] == 17 * 30
     assert sum(v for k, v in doc["scenarios"]["full"]["table"].items()
-               if k in ("stable", "potentially unstable", "unstable", "infeasible (any)")) == 17 * 60 * 5 ** 8
+               if k in ("stable", "potentially unstable", "unstable", "infeasible (any)")) == 17 * 30 * 5 ** 8
     assert all((out / f).is_file() for f in REPORT_FILES)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,16 @@ def _window(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
     if not (math.isfinite(value) and _MIN_WINDOW_S <= value <= _MAX_WINDOW_S):
         raise argparse.ArgumentTypeError(f"{text} s is out of range: allowed {_MIN_WINDOW_S:g} to {_MAX_WINDOW_S:g} s")
+    return value
+
+
+def _resamples(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if not 0 <= value <= 1000:
+        raise argparse.ArgumentTypeError(f"{text} is out of range: allowed 0 to 1000")
     return value
 
 
@@ -57,7 +68,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     cp.add_argument("--imu-topic", default="/imu", metavar="TOPIC", help="IMU topic (default /imu)")
     cp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter of the starting file (e.g. input.payload_source=fixed)")
-    cp.add_argument("--resamples", type=int, default=None, metavar="N",
+    cp.add_argument("--resamples", type=_resamples, default=None, metavar="N",
                     help="bootstrap refits over the windows for the intervals (default 30; 0: the covariance alone)")
     cp.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     cp.add_argument("--overwrite", action="store_true", help="replace an existing --out / --json")
@@ -98,27 +109,40 @@ def _as_json(result, out: str) -> dict:
                      for f in result.fits]}
 
 
+def _check_output(flag: str, path: Path, overwrite: bool) -> None:
+    """Refuse an output path that cannot be written, before any replay."""
+    from ..errors import ConfigError
+    if not str(path).strip():
+        raise ConfigError(f"{flag}: the output path is empty")
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path}: is a directory, expected a file name")
+    if path.exists() and not overwrite:
+        raise ConfigError(f"{flag} {path}: exists (use --overwrite to replace it)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"{flag} {path}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{flag} {path}: the directory {parent} is not writable")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import ConfigError
     from ..model.params import parse_override
     from ..model.truck import load_truck
     from .fit import calibrate
     from .observations import gather_observations
-    from .truck_file import write_truck_file
+    from .truck_file import write_truck_file, written_lines
 
     started = time.perf_counter()
     out = Path(args.out)
     start_file = Path(args.truck)
-    if not str(args.out).strip():
-        raise ConfigError("--out: the output path is empty")
-    if out.exists() and not args.overwrite:
-        raise ConfigError(f"--out {out}: exists (use --overwrite to replace it)")
-    if out.is_dir():
-        raise ConfigError(f"--out {out}: is a directory, expected a .yaml file name")
+    _check_output("--out", out, args.overwrite)
     if start_file.exists() and out.exists() and out.resolve() == start_file.resolve():
         raise ConfigError(f"--out {out}: is the starting --truck file; write the calibrated truck elsewhere")
-    if args.json is not None and Path(args.json).exists() and not args.overwrite:
-        raise ConfigError(f"--json {args.json}: exists (use --overwrite to replace it)")
+    if args.json is not None:
+        _check_output("--json", Path(args.json), args.overwrite)
+        if Path(args.json).resolve() == out.resolve():
+            raise ConfigError(f"--json {args.json}: is the --out file; give the JSON report a name of its own")
     for bag in args.bags:
         if not Path(bag).exists():
             raise ConfigError(f"{bag}: no such bag")
@@ -133,23 +157,32 @@ def run(args: argparse.Namespace) -> int:
 
     data = gather_observations(args.bags, config=start_file, overrides=overrides, window_s=args.window,
                                imu_topic=args.imu_topic, progress=progress)
-    if args.resamples is not None and not 0 <= args.resamples <= 1000:
-        raise ConfigError(f"--resamples {args.resamples}: expected 0 to 1000")
-    result = calibrate(params, data, **({} if args.resamples is None else {"resamples": args.resamples}))
+    result = calibrate(params, data, resamples=args.resamples)
     d = result.data
     print(f"{len(d)} observed modes ({d.count('bounce')} bounce, {d.count('pitch')} pitch) in {d.window_s:g} s windows"
           + "".join(f"; left out: {k} x{v}" for k, v in sorted(d.skipped.items())))
     for line in format_table(result):
         print(line)
-    print(f"written: what the data pin at its best fit, the rest as it started; zeta_min over the windows "
-          f"(chi^2): starting {result.zeta_min_start:.4f} ({result.chi2_before:.1f}), best fit "
-          f"{result.zeta_min_best:.4f} ({result.chi2_after:.1f}), written {result.zeta_min_written:.4f} "
-          f"({result.chi2_written:.1f})")
-    print(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals ({result.zeta_fitted} damping ratios readable)"
+    print(f"fit: chi^2 {result.chi2_before:.1f} -> {result.chi2_after:.1f} over {result.n_residuals} residuals "
+          f"({result.zeta_fitted} of {len(d)} damping ratios readable)"
           + ("" if result.converged else f" (did not converge: {result.message})"))
-    write_truck_file(out, result, str(start_file), overwrite=args.overwrite)
-    if args.json is not None:
-        Path(args.json).write_text(json.dumps(_as_json(result, str(out)), indent=1))
-    print(f"wrote {out} ({time.perf_counter() - started:.1f} s); run the node with it: "
-          f"hop_monitor_node --ros-args --params-file {out}")
+    for line in written_lines(result):
+        print(line)
+    command = {"bags": [str(b) for b in args.bags], "window_s": args.window, "imu_topic": args.imu_topic,
+               "set": list(args.set), "resamples": result.resamples}
+    text_json = json.dumps({**_as_json(result, str(out)), "command": command}, indent=1) if args.json else None
+    write_truck_file(out, result, str(start_file), overwrite=args.overwrite, command=command)
+    if text_json is not None:
+        tmp = Path(args.json).with_name(f".{Path(args.json).name}.partial")
+        try:
+            tmp.write_text(text_json)
+            os.replace(tmp, args.json)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            out.unlink(missing_ok=True)  # both or neither
+            raise
+    pinned = [p for p in result.parameters if p.pinned]
+    print(f"wrote {out} (replays and fit {time.perf_counter() - started:.1f} s)"
+          + (f"; run the node with it: hop_monitor_node --ros-args --params-file {out}" if pinned else
+             "; the data pin nothing: it holds the starting truck's values (record more, see above)"))
     return 0

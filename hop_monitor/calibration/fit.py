@@ -14,8 +14,8 @@ divided by its 1-sigma (``scipy.optimize.least_squares``, trust region, soft-L1 
 **Uncertainty**: the covariance P = (J^T J)^-1 at the solution (J of all residuals), scaled by the reduced chi^2
 when it exceeds 1, the interval exp(x +- 1.96 sqrt(P_ii)); widened on either side to the 2.5/97.5 % points of
 ``BOOTSTRAP_RESAMPLES`` refits on the windows resampled with replacement (the model is not linear in the
-parameters over such intervals). A parameter is **pinned** when that 95 % interval lies within
-+-``PINNED_HALF_WIDTH`` (30 %) of its value; otherwise the report says why not: no window of the truck state it
+parameters over such intervals), and clipped to the bounds. A parameter is **pinned** when that 95 % interval
+lies within [value / 1.3, 1.3 value] (``PINNED_HALF_WIDTH``, in log space); otherwise the report says why not: no window of the truck state it
 belongs to (I_yy,full needs loaded windows), only a combination with another parameter is pinned (their
 correlation), or the data barely see it. (Holding the unpinned ones at their starting values and refitting the
 rest was tried and rejected: a held parameter that correlates with a pinned one biases it.)
@@ -116,6 +116,7 @@ class CalibrationResult:
     zeta_min_best: float = math.nan  # the best fit's,
     zeta_min_written: float = math.nan  # and the written truck's
     chi2_written: float = math.nan  # the data residuals' chi^2 with the written truck
+    resamples: int = 0  # bootstrap refits behind the intervals
 
     def parameter(self, name: str) -> FittedParameter:
         return next(p for p in self.parameters if p.parameter.name == name)
@@ -204,7 +205,7 @@ def _not_pinned_note(p: FitParameter, i: int, corr: NDArray, names: list[str], r
         if c >= 0.7:
             return (f"only a combination with {names[j]} is pinned (correlation {corr[i, j]:+.2f}); "
                     f"the data see it {'weakly' if ratio < 0.9 else 'hardly'} on its own")
-    return "the observed modes barely depend on it" if ratio >= 0.9 else "seen weakly: more data would pin it"
+    return "the observed modes barely depend on it" if ratio >= 0.9 else "seen weakly, more data would pin it"
 
 
 def gate(params: Mapping[str, Any], data: ObservationSet) -> tuple[ObservationSet, int]:
@@ -292,6 +293,7 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
         xs = np.array(xs)
         low = np.minimum(low, np.percentile(xs, 2.5, axis=0))
         high = np.maximum(high, np.percentile(xs, 97.5, axis=0))
+    low, high = np.maximum(low, -bound), np.minimum(high, bound)  # the fit never leaves its bounds
     half = math.log(1.0 + PINNED_HALF_WIDTH)
     pinned = (high - x < half) & (x - low < half)
     values = start * np.exp(x)
@@ -316,4 +318,4 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
                              n_used, bool(sol.success), str(sol.message), int(np.count_nonzero(use_zeta)), best,
                              least_damping(TruckDescription.from_params(params), options, data),
                              least_damping(best, options, data), least_damping(truck, options, data),
-                             chi2(np.log(written / start)))
+                             chi2(np.log(written / start)), resamples)
