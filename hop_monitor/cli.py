@@ -380,6 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
     pl.add_argument("--no-clock", action="store_true", help="do not publish /clock")
     pl.add_argument("--loop", action="store_true", help="start again at the end (the node resets on the jump)")
+    pl.add_argument("--wait", type=_in_range(0.0, 3600.0, "s"), default=10.0, metavar="S",
+                    help="wait up to S seconds for a subscriber before playing (default 10; 0: play at once)")
     pl.set_defaults(func=_cmd_play)
 
     rc = sub.add_parser("record", help="record hop_monitor topics into a bag, or record the live demo",
@@ -608,7 +610,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from .ros.play_record import play
-    return play(args.bag, rate=args.rate, topics=args.topics, clock=not args.no_clock, loop=args.loop)
+    return play(args.bag, rate=args.rate, topics=args.topics, clock=not args.no_clock, loop=args.loop,
+                wait_for_subscribers=args.wait)
 
 
 def _cmd_record(args: argparse.Namespace) -> int:

@@ -333,11 +333,11 @@ def test_interrupted_play_says_so_and_exits_130_or_143(sig, code):
     """`play` stopped by Ctrl-C or SIGTERM, as the README says of every offline command: one line, 130 or
     143 (it used to stop silently with 0 on Ctrl-C, and with no line on SIGTERM)."""
     proc = subprocess.Popen([sys.executable, "-m", "hop_monitor.cli", "play", str(BAGS / "synth/haul_cycle"),
-                             "--rate", "1", "--no-clock"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--rate", "1", "--no-clock", "--wait", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=dict(os.environ), start_new_session=True)
     err = _Stderr(proc)
     try:
-        first = proc.stdout.readline()  # "playing ..." once it has waited for subscribers (none here)
+        first = proc.stdout.readline()  # "playing ..." at once (--wait 0: no subscriber to wait for)
         assert b"playing" in first, (first, err.join()[-2000:])
         time.sleep(0.5)
         os.killpg(proc.pid, sig)

@@ -162,7 +162,9 @@ def summarize(res: ReplayResult) -> dict[str, Any]:
 
 def summarize_observed(res: ReplayResult) -> dict[str, Any]:
     """The IMU's observed modes over the bag: updates by state, per mode the median observed frequency and zeta
-    beside the median predicted ones, time out of calibration, and the hop-detected episodes."""
+    beside the median predicted ones at the same updates (those where the mode was identified: a loaded and an
+    empty truck's modes differ, so medians over different updates would not compare), time out of calibration,
+    and the hop-detected episodes."""
     obs = res.observed
     t0 = res.t0_ns * 1e-9
     period = obs[1].time_s - obs[0].time_s if len(obs) > 1 else 0.0
@@ -178,10 +180,11 @@ def summarize_observed(res: ReplayResult) -> dict[str, Any]:
     modes = {}
     for label in OBSERVED_LABELS:
         rows = [o.mode(label) for o in obs]
+        seen = [r for r in rows if np.isfinite(r.frequency_hz)]  # the updates that identified it
         modes[label] = {"identified": int(sum(np.isfinite(r.zeta) for r in rows)),
-                        "frequency_hz": median([r.frequency_hz for r in rows]),
-                        "predicted_frequency_hz": median([r.predicted_frequency_hz for r in rows]),
-                        "zeta": median([r.zeta for r in rows]), "predicted_zeta": median([r.predicted_zeta for r in rows]),
+                        "frequency_hz": median([r.frequency_hz for r in seen]),
+                        "predicted_frequency_hz": median([r.predicted_frequency_hz for r in seen]),
+                        "zeta": median([r.zeta for r in seen]), "predicted_zeta": median([r.predicted_zeta for r in seen]),
                         "out_of_calibration_s": round(period * sum(label in o.out_of_calibration for o in obs), 3)}
     episodes, start = [], None
     for i, o in enumerate(obs + [None]):

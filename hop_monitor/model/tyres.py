@@ -54,10 +54,10 @@ class LoadDeflectionTable:
         p = np.asarray(pressure_kpa, dtype=np.float64).ravel()
         f = np.asarray(load_n, dtype=np.float64).ravel()
         if d.size < 2 or not _strictly_increasing(d):
-            raise ConfigError(f"{where}{names['deflection']} = {list(d)} must hold at least 2 strictly increasing "
+            raise ConfigError(f"{where}{names['deflection']} = {d.tolist()} must hold at least 2 strictly increasing "
                               "deflections (m)")
         if p.size < 1 or not _strictly_increasing(p):
-            raise ConfigError(f"{where}{names['pressure']} = {list(p)} must hold at least 1 strictly increasing "
+            raise ConfigError(f"{where}{names['pressure']} = {p.tolist()} must hold at least 1 strictly increasing "
                               "pressure (kPa)")
         if f.size != p.size * d.size:
             raise ConfigError(f"{where}{names['load']} has {f.size} values: expected {p.size} pressures x {d.size} "
@@ -65,7 +65,7 @@ class LoadDeflectionTable:
         rows = f.reshape(p.size, d.size)
         for i, row in enumerate(rows):
             if not _strictly_increasing(row):
-                raise ConfigError(f"{where}{names['load']}: the row of pressure {p[i]:g} kPa, {list(row)}, must be "
+                raise ConfigError(f"{where}{names['load']}: the row of pressure {p[i]:g} kPa, {row.tolist()}, must be "
                                   "strictly increasing (a tyre carries more the more it deflects)")
         slope = np.diff(rows, axis=1) / np.diff(d)
         mid = 0.5 * (rows[:, 1:] + rows[:, :-1])
