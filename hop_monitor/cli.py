@@ -19,6 +19,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .cli_types import finite as _finite
+from .cli_types import in_range as _in_range
 from .errors import HopMonitorError
 from .model.params import ESTIMATOR_BACKENDS, parse_override
 from .monitor import IMU_INPUT, INPUTS, OUTPUTS
@@ -39,42 +41,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
         raise SystemExit(2)
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"'{text}' is not finite")
-    return value
-
-
-def _in_range(lo: float | None, hi: float | None, unit: str = "", *, lo_open: bool = False,
-              integer: bool = False):
-    """An argparse type: a finite number (an integer with ``integer``) in [lo, hi] ((lo, hi] with ``lo_open``)."""
-    u = f" {unit}" if unit else ""
-
-    def parse(text: str) -> float | int:
-        if integer:
-            try:
-                value: float | int = int(text)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-        else:
-            value = _finite(text)
-        if (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
-            if hi is None:
-                allowed = f"{'>' if lo_open else '>='} {lo:g}{u}"
-            elif lo is None:
-                allowed = f"<= {hi:g}{u}"
-            else:
-                allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]{u}"
-            raise argparse.ArgumentTypeError(f"{text}{u} is out of range: allowed {allowed}")
-        return value
-    parse.__name__ = "integer" if integer else "number"
-    return parse
 
 
 # Physical bounds of the command-line inputs (stated in --help).

@@ -10,37 +10,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
 from pathlib import Path
+
+from ..cli_types import in_range
 
 __all__ = ["add_parser", "run", "EXAMPLE"]
 
 EXAMPLE = ("hop-monitor synth long_haul --truck config/true_truck_example.yaml --out true_haul\n"
            "  hop-monitor calibrate true_haul --truck config/reference_truck.yaml --out my_truck.yaml")
 _MIN_WINDOW_S, _MAX_WINDOW_S = 20.0, 600.0
-
-
-def _window(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (math.isfinite(value) and _MIN_WINDOW_S <= value <= _MAX_WINDOW_S):
-        raise argparse.ArgumentTypeError(f"{text} s is out of range: allowed {_MIN_WINDOW_S:g} to {_MAX_WINDOW_S:g} s")
-    return value
-
-
-def _resamples(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-    if not 0 <= value <= 1000:
-        raise argparse.ArgumentTypeError(f"{text} is out of range: allowed 0 to 1000")
-    return value
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -63,12 +44,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     cp.add_argument("--truck", required=True, metavar="YAML",
                     help="the starting params file (its other settings are kept in the output)")
     cp.add_argument("--out", required=True, metavar="YAML", help="the calibrated params file to write")
-    cp.add_argument("--window", type=_window, default=60.0, metavar="S",
+    cp.add_argument("--window", type=in_range(_MIN_WINDOW_S, _MAX_WINDOW_S, "s"), default=60.0, metavar="S",
                     help=f"identification window, {_MIN_WINDOW_S:g}-{_MAX_WINDOW_S:g} s (default 60, the node's)")
     cp.add_argument("--imu-topic", default="/imu", metavar="TOPIC", help="IMU topic (default /imu)")
     cp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter of the starting file (e.g. input.payload_source=fixed)")
-    cp.add_argument("--resamples", type=_resamples, default=None, metavar="N",
+    cp.add_argument("--resamples", type=in_range(0, 1000, integer=True), default=None, metavar="N",
                     help="bootstrap refits over the windows for the intervals (default 30; 0: the covariance alone)")
     cp.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     cp.add_argument("--overwrite", action="store_true", help="replace an existing --out / --json")

@@ -15,33 +15,14 @@ from pathlib import Path
 
 import numpy as np  # (scipy and matplotlib wait for run)
 
+from ..cli_types import in_range
+
 __all__ = ["add_parser", "run", "EXAMPLE"]
 
 EXAMPLE = ("hop-monitor simulate --speed-kmh 40 --grade-percent -10 --payload-t 227 --road-class D "
            "--duration 30 --mount 2.5 0 1.0 --out sim_out --plot")
 _MAX_SPEED_KMH = 216.0  # as the point command's 60 m/s
 _ROAD_CHOICES = ("A", "B", "C", "D", "E", "F", "G", "H", "none")
-
-
-def _number(lo: float | None = None, hi: float | None = None, unit: str = "", *, lo_open: bool = False,
-            integer: bool = False):
-    """An argparse type: a finite number (an integer with ``integer``) in [lo, hi] ((lo, hi] with ``lo_open``)."""
-    u = f" {unit}" if unit else ""
-
-    def parse(text: str):
-        try:
-            value = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"'{text}' is not {'an integer' if integer else 'a number'}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"'{text}' is not finite")
-        if (lo is not None and (value <= lo if lo_open else value < lo)) or (hi is not None and value > hi):
-            lo_s = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
-            hi_s = "" if hi is None else f"<= {hi:g}"
-            raise argparse.ArgumentTypeError(f"{text}{u} is out of range: allowed {' and '.join(x for x in (lo_s, hi_s) if x)}{u}")
-        return value
-    parse.__name__ = "integer" if integer else "number"
-    return parse
 
 
 def _road_class(text: str) -> str:
@@ -75,44 +56,44 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     sp.add_argument("--config", metavar="YAML", help="truck params file (default: the reference truck)")
     sp.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter, e.g. tyre_damping_rear_n_s_per_m=5000 (repeatable)")
-    sp.add_argument("--speed-kmh", type=_number(0.0, _MAX_SPEED_KMH, "km/h", lo_open=True), default=30.0,
+    sp.add_argument("--speed-kmh", type=in_range(0.0, _MAX_SPEED_KMH, "km/h", lo_open=True), default=30.0,
                     metavar="KMH", help=f"ground speed, > 0 and <= {_MAX_SPEED_KMH:g} km/h (default 30)")
-    sp.add_argument("--grade-percent", type=_number(-100.0, 100.0, "%"), default=0.0, metavar="PCT",
+    sp.add_argument("--grade-percent", type=in_range(-100.0, 100.0, "%"), default=0.0, metavar="PCT",
                     help="road grade, positive uphill, -100 to 100 (default 0)")
-    sp.add_argument("--payload-t", type=_number(0.0, None, "t"), default=0.0, metavar="T",
+    sp.add_argument("--payload-t", type=in_range(0.0, None, "t"), default=0.0, metavar="T",
                     help="payload in tonnes, 0 to 1.5 x capacity (default 0)")
-    sp.add_argument("--accel-mps2", type=_number(-10.0, 10.0, "m/s^2"), default=0.0, metavar="A",
+    sp.add_argument("--accel-mps2", type=in_range(-10.0, 10.0, "m/s^2"), default=0.0, metavar="A",
                     help="the truck's steady forward acceleration (docs/model.md eq. 2.19; default 0)")
     sp.add_argument("--road-class", type=_road_class, default="C", metavar="CLASS",
                     help="ISO 8608 class A (smooth) to H, or none (default C; mine haul roads are C-E)")
-    sp.add_argument("--duration", type=_number(0.0, 86400.0, "s", lo_open=True), default=60.0, metavar="S",
+    sp.add_argument("--duration", type=in_range(0.0, 86400.0, "s", lo_open=True), default=60.0, metavar="S",
                     help="simulated seconds (default 60)")
-    sp.add_argument("--rate-hz", type=_number(0.0, 10000.0, "Hz", lo_open=True), default=200.0, metavar="HZ",
+    sp.add_argument("--rate-hz", type=in_range(0.0, 10000.0, "Hz", lo_open=True), default=200.0, metavar="HZ",
                     help="sample rate of the outputs (default 200)")
-    sp.add_argument("--seed", type=_number(0, None, integer=True), default=0, help="random seed (road, noise)")
+    sp.add_argument("--seed", type=in_range(0, None, integer=True), default=0, help="random seed (road, noise)")
     sp.add_argument("--lift-off", action="store_true",
                     help="tyre forces never pull (clipped at 0): solve_ivp instead of the exact linear response")
-    sp.add_argument("--initial-z", type=_number(-1.0, 1.0, "m"), default=0.0, metavar="M",
+    sp.add_argument("--initial-z", type=in_range(-1.0, 1.0, "m"), default=0.0, metavar="M",
                     help="initial bounce z (down +) about the operating point (default 0)")
-    sp.add_argument("--initial-theta", type=_number(-0.5, 0.5, "rad"), default=0.0, metavar="RAD",
+    sp.add_argument("--initial-theta", type=in_range(-0.5, 0.5, "rad"), default=0.0, metavar="RAD",
                     help="initial pitch theta (nose up +) about the operating point (default 0)")
-    sp.add_argument("--mount", type=_number(-50.0, 50.0, "m"), nargs=3, default=[0.0, 0.0, 0.0],
+    sp.add_argument("--mount", type=in_range(-50.0, 50.0, "m"), nargs=3, default=[0.0, 0.0, 0.0],
                     metavar=("X", "Y", "Z"), help="IMU position in base_link, m (x forward, y left, z up; "
                                                   "default 0 0 0 = at the CG)")
     rot = sp.add_mutually_exclusive_group()
-    rot.add_argument("--mount-rpy", type=_number(-2 * math.pi, 2 * math.pi, "rad"), nargs=3, default=None,
+    rot.add_argument("--mount-rpy", type=in_range(-2 * math.pi, 2 * math.pi, "rad"), nargs=3, default=None,
                      metavar=("ROLL", "PITCH", "YAW"), help="IMU rotation base_link -> imu, rad (default 0 0 0)")
-    rot.add_argument("--mount-quat", type=_number(-1.0, 1.0), nargs=4, default=None, metavar=("X", "Y", "Z", "W"),
+    rot.add_argument("--mount-quat", type=in_range(-1.0, 1.0), nargs=4, default=None, metavar=("X", "Y", "Z", "W"),
                      help="IMU rotation base_link -> imu as a unit quaternion")
-    sp.add_argument("--cg-in-base-link", type=_number(-50.0, 50.0, "m"), nargs=3, default=[0.0, 0.0, 0.0],
+    sp.add_argument("--cg-in-base-link", type=in_range(-50.0, 50.0, "m"), nargs=3, default=[0.0, 0.0, 0.0],
                     metavar=("X", "Y", "Z"), help="where the CG is in base_link, m (default 0 0 0)")
-    sp.add_argument("--accel-noise", type=_number(0.0, 100.0, "m/s^2"), default=0.02, metavar="STD",
+    sp.add_argument("--accel-noise", type=in_range(0.0, 100.0, "m/s^2"), default=0.02, metavar="STD",
                     help="accelerometer white noise std per axis, m/s^2 (default 0.02)")
-    sp.add_argument("--accel-bias", type=_number(-100.0, 100.0, "m/s^2"), nargs=3, default=[0.0, 0.0, 0.0],
+    sp.add_argument("--accel-bias", type=in_range(-100.0, 100.0, "m/s^2"), nargs=3, default=[0.0, 0.0, 0.0],
                     metavar=("X", "Y", "Z"), help="accelerometer bias per axis, m/s^2 (default 0)")
-    sp.add_argument("--gyro-noise", type=_number(0.0, 10.0, "rad/s"), default=0.002, metavar="STD",
+    sp.add_argument("--gyro-noise", type=in_range(0.0, 10.0, "rad/s"), default=0.002, metavar="STD",
                     help="gyro white noise std per axis, rad/s (default 0.002)")
-    sp.add_argument("--gyro-bias", type=_number(-10.0, 10.0, "rad/s"), nargs=3, default=[0.0, 0.0, 0.0],
+    sp.add_argument("--gyro-bias", type=in_range(-10.0, 10.0, "rad/s"), nargs=3, default=[0.0, 0.0, 0.0],
                     metavar=("X", "Y", "Z"), help="gyro bias per axis, rad/s (default 0)")
     sp.add_argument("--out", default="simulate_out", metavar="DIR", help="output directory (default simulate_out)")
     sp.add_argument("--plot", action="store_true", help="also write response.png")
