@@ -41,7 +41,7 @@ import scipy.optimize
 from numpy.typing import NDArray
 
 from ..errors import ConfigError
-from ..model.stability import ModelOptions, finish, prepare
+from ..model.stability import ModelOptions, finish, pitch_dominated, prepare
 from ..model.truck import TruckDescription
 from ..observe import PITCH
 from .observations import LOADED_FRACTION, ModeObservation, ObservationSet, WindowOperatingPoints
@@ -135,8 +135,7 @@ def _window_modes(truck: TruckDescription, options: ModelOptions, points) -> tup
         batch = prepare(vp, points.speed_mps, points.grade_rad, points.accel_mps2, options)
     A = np.where(np.isfinite(batch.A), batch.A, 0.0)
     s, v = np.linalg.eig(A)
-    half_l = 0.5 * truck.wheelbase_m
-    pitch = np.abs(v[:, 1, :]) * half_l > np.abs(v[:, 0, :])
+    pitch = pitch_dominated(v, 0.5 * truck.wheelbase_m)
     oscillatory = (s.imag > 1e-12 * np.abs(s)) & batch.feasible[:, None]
     return s, pitch, oscillatory
 

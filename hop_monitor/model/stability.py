@@ -21,7 +21,8 @@ from .params import spec
 from .truck import VehicleParams
 
 __all__ = ["StabilityClass", "DiagnosticLevel", "ModelOptions", "Verdict", "Prepared", "damping_ratio",
-           "undamped_entries", "undamped_criteria", "classify", "prepare", "finish", "evaluate", "ZERO_ROOT_TOL"]
+           "undamped_entries", "undamped_criteria", "classify", "prepare", "finish", "evaluate", "ZERO_ROOT_TOL",
+           "pitch_dominated"]
 
 # |s| below this (1/s) is the rigid-body zero root, never a mode.
 ZERO_ROOT_TOL = 1e-9
@@ -112,6 +113,15 @@ class Verdict:
             "D": float(self.D[index]), "H_hat": float(self.H_hat[index]),
             "eigenvalues": [complex(s) for s in eig],
         }
+
+
+def pitch_dominated(eigvecs: ArrayLike, half_wheelbase_m: float) -> NDArray[np.bool_]:
+    """The bounce/pitch label of each mode (docs/model.md §7.10): pitch when its pitch angle times half the
+    wheelbase (the axle displacement it causes) exceeds its bounce displacement. ``eigvecs`` (..., states, modes)
+    with state 0 = z and 1 = theta, as ``np.linalg.eig`` returns them for the 5-state matrix (eq. 3.7);
+    (..., modes) booleans."""
+    v = np.asarray(eigvecs)
+    return np.abs(v[..., 1, :]) * half_wheelbase_m > np.abs(v[..., 0, :])
 
 
 def damping_ratio(s: ArrayLike) -> NDArray[np.float64]:

@@ -19,7 +19,7 @@ import numpy as np
 from ..model.dynamics import state_matrix, tyre_matrices
 from ..model.operating_point import Feasibility
 from ..model.params import SCAN_START_SPEED_MPS
-from ..model.stability import DiagnosticLevel, StabilityClass, damping_ratio
+from ..model.stability import DiagnosticLevel, StabilityClass, damping_ratio, pitch_dominated
 from ..model.truck import TruckDescription
 from .batches import (COUNT_ACCEPTED, COUNT_REJECTED, COUNT_STEPS, SAMPLE_AGE_S, SAMPLE_ARRIVAL_RATE_HZ, CycleContext,
                       CycleKind, Evaluation, EvaluationFailure, InputReadings, MonitorCounters, StatusFacts)
@@ -82,10 +82,10 @@ def label_modes(eigvals: np.ndarray, eigvecs: np.ndarray, half_wheelbase_m: floa
     axle displacement it causes) exceeds the bounce displacement.
     """
     out = []
+    pitch = pitch_dominated(eigvecs, half_wheelbase_m)
     for k, s in enumerate(eigvals):
         if s.imag > 1e-12 * abs(s):
-            z, theta = abs(eigvecs[0, k]), abs(eigvecs[1, k])
-            out.append((complex(s), "pitch" if theta * half_wheelbase_m > z else "bounce"))
+            out.append((complex(s), "pitch" if pitch[k] else "bounce"))
     return sorted(out, key=lambda e: e[0].imag)
 
 

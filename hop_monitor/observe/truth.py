@@ -15,6 +15,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
+from ..model.stability import pitch_dominated
 from ..model.truck import VehicleParams, load_truck
 from ..sim.imu import ImuNoise, imu_measurement
 from ..sim.response import TruckModel, passive_model, simulate
@@ -43,8 +44,9 @@ def model_modes(model: TruckModel) -> dict[str, ModelMode]:
     """The model's oscillatory modes by label (the least-damped one of a label if several)."""
     w, V = np.linalg.eig(model.state_matrix)
     out: dict[str, ModelMode] = {}
+    pitch = pitch_dominated(V, model.wheelbase_m / 2)
     for i in np.flatnonzero(w.imag > 1e-12 * np.abs(w)):
-        label = PITCH if abs(V[1, i]) * model.wheelbase_m / 2 > abs(V[0, i]) else BOUNCE
+        label = PITCH if pitch[i] else BOUNCE
         mode = ModelMode(label=label, frequency_hz=float(w[i].imag / (2 * np.pi)), zeta=float(-w[i].real / abs(w[i])),
                          growth_rate_per_s=float(w[i].real))
         if label not in out or mode.zeta < out[label].zeta:
