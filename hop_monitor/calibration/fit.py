@@ -154,38 +154,37 @@ def _predicted(s, pitch, oscillatory, label: str, frequency_hz: float) -> tuple[
     return float(f[rows, k[rows]].mean()), float(zeta[rows, k[rows]].mean())
 
 
+def _windows(data: ObservationSet) -> tuple[WindowOperatingPoints, dict[int, slice]]:
+    """Every distinct window's operating points joined in one batch, and each window's slice of it."""
+    parts: list[WindowOperatingPoints] = []
+    where: dict[int, slice] = {}
+    stop = 0
+    for o in data.observations:
+        if id(o.points) not in where:
+            where[id(o.points)] = slice(stop, stop + len(o.points))
+            stop += len(o.points)
+            parts.append(o.points)
+    joined = WindowOperatingPoints(*(np.concatenate([getattr(p, f) for p in parts])
+                                     for f in ("speed_mps", "grade_rad", "payload_kg", "accel_mps2")))
+    return joined, where
+
+
 def predict(truck: TruckDescription, options: ModelOptions, data: ObservationSet) -> tuple[NDArray, NDArray]:
     """The model's (frequency Hz, zeta) for each observation of ``data`` (module docstring): every window's
     operating points in one batch."""
-    windows: dict[int, int] = {}
-    parts = []
-    for o in data.observations:
-        if id(o.points) not in windows:
-            windows[id(o.points)] = len(parts)
-            parts.append(o.points)
-    sizes = np.array([len(p) for p in parts])
-    stops = np.cumsum(sizes)
-    joined = WindowOperatingPoints(*(np.concatenate([getattr(p, f) for p in parts])
-                                     for f in ("speed_mps", "grade_rad", "payload_kg", "accel_mps2")))
+    joined, where = _windows(data)
     s, pitch, oscillatory = _window_modes(truck, options, joined)
     f_out, z_out = np.empty(len(data)), np.empty(len(data))
     for i, o in enumerate(data.observations):
-        w = windows[id(o.points)]
-        sl = slice(int(stops[w] - sizes[w]), int(stops[w]))
+        sl = where[id(o.points)]
         f_out[i], z_out[i] = _predicted(s[sl], pitch[sl], oscillatory[sl], o.label, o.frequency_hz)
     return f_out, z_out
 
 
 def least_damping(truck: TruckDescription, options: ModelOptions, data: ObservationSet) -> float:
-    """The model's least damping ratio zeta_min (docs/model.md §4), averaged over every window's operating points:
-    the margin the calibration's uncertainty is carried into ("Written values")."""
-    seen, parts = set(), []
-    for o in data.observations:
-        if id(o.points) not in seen:
-            seen.add(id(o.points))
-            parts.append(o.points)
-    pts = WindowOperatingPoints(*(np.concatenate([getattr(p, f) for p in parts])
-                                  for f in ("speed_mps", "grade_rad", "payload_kg", "accel_mps2")))
+    """The model's least damping ratio zeta_min (docs/model.md §4), averaged over every window's operating points
+    (the report's figure for the starting, best-fit and written trucks)."""
+    pts, _ = _windows(data)
     vp = truck.at_operating_point(pts.payload_kg, pts.grade_rad, pts.accel_mps2)
     with np.errstate(all="ignore"):
         zeta = finish(prepare(vp, pts.speed_mps, pts.grade_rad, pts.accel_mps2, options)).zeta_min
@@ -242,7 +241,8 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
     z_obs = np.array([o.zeta for o in data.observations])
     sf = np.array([o.frequency_std_hz for o in data.observations])
     sz = np.array([o.zeta_std for o in data.observations])
-    _, z_start = predict(TruckDescription.from_params(params), options, data)
+    start_truck = TruckDescription.from_params(params)
+    _, z_start = predict(start_truck, options, data)
     use_zeta = (z_obs <= ZETA_READ_LIMIT) & (z_start <= ZETA_READ_LIMIT)  # read one to one: fitted
     prior_sigma = math.log(PRIOR_FACTOR)
 
@@ -257,7 +257,7 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
 
     bound = math.log(BOUND_FACTOR)
     symbols = [q.symbol for q in plist]
-    loaded = data.payload_fractions(TruckDescription.from_params(params)) > LOADED_FRACTION
+    loaded = data.payload_fractions(start_truck) > LOADED_FRACTION
 
     def solve(fun, x0: NDArray, max_nfev: int):
         return scipy.optimize.least_squares(fun, x0, bounds=(-bound, bound), method="trf", x_scale=1.0, loss=LOSS,
@@ -309,12 +309,12 @@ def _fit(params: Mapping[str, Any], data: ObservationSet, resamples: int) -> Cal
     calibrated = {**params, **dict(zip(names, written.tolist()))}
     truck = TruckDescription.from_params(calibrated, source="calibration")
     best = at(x)
-    before, after = predict(TruckDescription.from_params(params), options, data), predict(best, options, data)
+    before, after = predict(start_truck, options, data), predict(best, options, data)
     fits = tuple(ObservationFit(o, float(before[0][i]), float(before[1][i]), float(after[0][i]), float(after[1][i]))
                  for i, o in enumerate(data.observations))
     chi2 = lambda x: float(np.sum(data_residuals(x) ** 2))  # noqa: E731
     return CalibrationResult(tuple(fitted), fits, truck, calibrated, data, chi2(np.zeros(len(names))), chi2(x),
                              n_used, bool(sol.success), str(sol.message), int(np.count_nonzero(use_zeta)), best,
-                             least_damping(TruckDescription.from_params(params), options, data),
+                             least_damping(start_truck, options, data),
                              least_damping(best, options, data), least_damping(truck, options, data),
                              chi2(np.log(written / start)), resamples)

@@ -32,7 +32,7 @@ DEFAULT_WINDOW_S = 60.0  # the node's own identification window (observe.window_
 FREQUENCY_FLOOR_FRACTION = 0.015  # the least 1-sigma credited to an observed frequency, x the frequency
 ZETA_FLOOR = 0.01  # the least 1-sigma credited to an observed damping ratio
 # added in quadrature to every observed zeta's 1-sigma: the identifier's window-to-window scatter on a drive beyond
-# its own jackknife estimate (bench/calibration_bench.py measures the scatter: 0.005-0.02 for the loaded bounce)
+# its own jackknife estimate (bench/calibration_bench.py section 0: 0.010-0.025 for the loaded bounce)
 ZETA_SYSTEMATIC = 0.02
 MIN_EVALUATED_FRACTION = 0.9  # a window counts when the model was evaluated at this share of its cycles
 MAX_POINTS_PER_WINDOW = 12  # the window's cycles, thinned to at most this many operating points for the fit
